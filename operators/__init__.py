@@ -1,0 +1,37 @@
+"""Operators, properties and preferences: the parts that touch ``bpy`` data.
+
+Sub-modules register in the explicit order below and unregister in reverse (as Rigify does).
+Each sub-module exposes ``register()`` and ``unregister()``. Errors are never swallowed: a
+failing register raises, after undoing what was registered so far.
+"""
+from . import preferences, props_retarget, props_nav, props_voice, properties
+from . import character, retarget, simulate, voice
+
+_modules = (
+    preferences,
+    props_retarget,
+    props_nav,
+    props_voice,
+    properties,  # after the sub-groups it points to
+    character,
+    retarget,
+    simulate,
+    voice,
+)
+
+
+def register():
+    done = []
+    try:
+        for module in _modules:
+            module.register()
+            done.append(module)
+    except Exception:
+        for module in reversed(done):
+            module.unregister()
+        raise
+
+
+def unregister():
+    for module in reversed(_modules):
+        module.unregister()

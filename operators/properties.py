@@ -1,0 +1,39 @@
+"""The two settings groups: ``Scene.voice_anim`` and ``Object.voice_anim``.
+
+One PropertyGroup per data-block type, each made of one sub-group per feature, so every
+setting of the add-on is found, and removed on unregister, in one place.
+"""
+import bpy
+from bpy.props import PointerProperty
+from bpy.types import PropertyGroup
+
+from .props_nav import NavObjectSettings, NavSceneSettings
+from .props_retarget import RigObjectSettings, RetargetSceneSettings
+from .props_voice import VoiceSceneSettings
+
+
+class VoiceAnimSceneSettings(PropertyGroup):
+    retarget: PointerProperty(type=RetargetSceneSettings, name="Retarget")
+    nav: PointerProperty(type=NavSceneSettings, name="Navigation")
+    voice: PointerProperty(type=VoiceSceneSettings, name="Voice")
+
+
+class VoiceAnimObjectSettings(PropertyGroup):
+    rig: PointerProperty(type=RigObjectSettings, name="Character")
+    nav: PointerProperty(type=NavObjectSettings, name="Navigation")
+
+
+classes = (VoiceAnimSceneSettings, VoiceAnimObjectSettings)
+_register_classes, _unregister_classes = bpy.utils.register_classes_factory(classes)
+
+
+def register():
+    _register_classes()
+    bpy.types.Scene.voice_anim = PointerProperty(type=VoiceAnimSceneSettings, name="Voice Anim")
+    bpy.types.Object.voice_anim = PointerProperty(type=VoiceAnimObjectSettings, name="Voice Anim")
+
+
+def unregister():
+    del bpy.types.Object.voice_anim
+    del bpy.types.Scene.voice_anim
+    _unregister_classes()

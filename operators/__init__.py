@@ -4,11 +4,12 @@ Sub-modules register in the explicit order below and unregister in reverse (as R
 Each sub-module exposes ``register()`` and ``unregister()``. Errors are never swallowed: a
 failing register raises, after undoing what was registered so far.
 """
-from . import preferences, props_retarget, props_nav, props_voice, properties
+from . import preferences, command_queue, props_retarget, props_nav, props_voice, properties
 from . import character, retarget, simulate, voice
 
 _modules = (
     preferences,
+    command_queue,
     props_retarget,
     props_nav,
     props_voice,

@@ -7,6 +7,7 @@ import bpy
 from bpy.props import PointerProperty
 from bpy.types import PropertyGroup
 
+from .command_queue import VoiceAnimCommandQueue
 from .props_nav import NavObjectSettings, NavSceneSettings
 from .props_retarget import RigObjectSettings, RetargetSceneSettings
 from .props_voice import VoiceSceneSettings
@@ -16,6 +17,7 @@ class VoiceAnimSceneSettings(PropertyGroup):
     retarget: PointerProperty(type=RetargetSceneSettings, name="Retarget")
     nav: PointerProperty(type=NavSceneSettings, name="Navigation")
     voice: PointerProperty(type=VoiceSceneSettings, name="Voice")
+    commands: PointerProperty(type=VoiceAnimCommandQueue, name="Command Queue")
 
 
 class VoiceAnimObjectSettings(PropertyGroup):

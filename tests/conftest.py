@@ -1,0 +1,85 @@
+"""Shared fixtures.
+
+Blender tests run against the real ``bpy`` module from PyPI, with the extension built by
+``scripts/build.py`` and installed from its zip into an isolated user profile, the way a user
+installs it ("Install from Disk"). Core tests need none of this and never import bpy.
+
+* ``addon`` (session): build, install, enable; returns the module name
+  (``bl_ext.user_default.voice_anim``).
+* ``blender`` (function): factory settings (preferences included), the add-on enabled again,
+  and yields ``bpy``. Every test that touches bpy data uses it.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+SHARED = ROOT.parent / "shared"
+MOCAP = SHARED / "mocap"
+VOICE = SHARED / "voice"
+
+# The isolated Blender profile must be chosen before bpy is first imported anywhere.
+_PROFILE = tempfile.mkdtemp(prefix="voice_anim_profile_")
+os.environ["BLENDER_USER_RESOURCES"] = _PROFILE
+sys.path.insert(0, str(ROOT))  # the bpy-free core is importable as `voice_anim`
+
+ADDON_MODULE = "bl_ext.user_default.voice_anim"
+
+
+def pytest_report_header(config):
+    return f"voice_anim: Blender profile {_PROFILE}"
+
+
+@pytest.fixture(scope="session")
+def built_zip(tmp_path_factory) -> Path:
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import build  # scripts/build.py
+
+    out = tmp_path_factory.mktemp("dist")
+    zips = build.build(out, ["linux-x64"])
+    assert len(zips) == 1, zips
+    return zips[0]
+
+
+@pytest.fixture(scope="session")
+def addon(built_zip) -> str:
+    import bpy
+
+    result = bpy.ops.extensions.package_install_files(
+        filepath=str(built_zip), repo="user_default", enable_on_install=True)
+    assert result == {'FINISHED'}, result
+    assert ADDON_MODULE in bpy.context.preferences.addons, "the extension did not enable"
+    return ADDON_MODULE
+
+
+def _reset(bpy) -> None:
+    import addon_utils
+
+    bpy.ops.wm.read_factory_settings(use_empty=False)
+    addon_utils.enable(ADDON_MODULE, default_set=True, handle_error=_raise)
+    assert ADDON_MODULE in bpy.context.preferences.addons
+
+
+def _raise(exc):
+    raise exc
+
+
+@pytest.fixture
+def blender(addon):
+    """Factory settings with the add-on enabled; yields the real ``bpy`` module."""
+    import bpy
+
+    _reset(bpy)
+    yield bpy
+
+
+@pytest.fixture
+def mocap() -> Path:
+    if not MOCAP.is_dir():
+        pytest.skip(f"shared mocap corpus not found at {MOCAP}")
+    return MOCAP

@@ -1,0 +1,216 @@
+"""The foundation: layout, bpy-free core, registration conventions, no leaks."""
+from __future__ import annotations
+
+import ast
+import os
+import pkgutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from conftest import ADDON_MODULE, ROOT
+
+CORE = ROOT / "voice_anim"
+BLENDER_PACKAGES = ("operators", "panels")
+
+
+def _core_modules() -> list[str]:
+    return sorted(f"voice_anim.{m.name}" for m in pkgutil.iter_modules([str(CORE)]))
+
+
+def test_core_imports_without_bpy():
+    """Every module of voice_anim/ imports with bpy (and mathutils) made unimportable."""
+    modules = _core_modules()
+    assert "voice_anim.rig" in modules
+    code = (
+        "import sys, importlib\n"
+        "sys.modules['bpy'] = None\nsys.modules['mathutils'] = None\nsys.modules['bmesh'] = None\n"
+        f"for name in {modules!r}:\n"
+        "    importlib.import_module(name)\n"
+        "assert sys.modules['bpy'] is None\n"
+        "print('ok')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().endswith("ok")
+
+
+def _python_files(*folders: str) -> list[Path]:
+    files = []
+    for folder in folders:
+        files += sorted((ROOT / folder).rglob("*.py"))
+    return files
+
+
+@pytest.mark.parametrize("path", _python_files("voice_anim", "operators", "panels") + [ROOT / "__init__.py"],
+                         ids=lambda p: str(p.relative_to(ROOT)))
+def test_only_relative_imports_inside_the_package(path):
+    """Extensions load as bl_ext.<repo>.voice_anim, so absolute imports of our own packages break."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    ours = {"voice_anim", "operators", "panels"}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                assert alias.name.split(".")[0] not in ours, f"{path}:{node.lineno}: absolute import {alias.name}"
+        elif isinstance(node, ast.ImportFrom) and node.level == 0:
+            assert (node.module or "").split(".")[0] not in ours, f"{path}:{node.lineno}: absolute import {node.module}"
+
+
+def test_core_never_imports_bpy():
+    for path in _python_files("voice_anim"):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                names = [node.module or ""]
+            for name in names:
+                assert name.split(".")[0] not in {"bpy", "mathutils", "bmesh", "bpy_extras", "gpu"}, \
+                    f"{path}:{node.lineno} imports {name}; the core must stay bpy-free"
+
+
+def test_root_init_only_registers():
+    tree = ast.parse((ROOT / "__init__.py").read_text(encoding="utf-8"))
+    functions = [n.name for n in tree.body if isinstance(n, ast.FunctionDef)]
+    assert functions == ["register", "unregister"]
+    others = [n for n in tree.body if not isinstance(n, (ast.FunctionDef, ast.Import, ast.ImportFrom, ast.Expr))]
+    assert not others, "the root __init__.py only imports, registers and unregisters"
+
+
+def test_layout_exists():
+    for rel in ("blender_manifest.toml", "__init__.py", "voice_anim", "operators", "panels", "grammars",
+                "tests", "bench", "README.md", "run", ".ci/run"):
+        assert (ROOT / rel).exists(), rel
+    assert os.access(ROOT / "run", os.X_OK)
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert "./run test" in ci
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert "./run demo" in readme and "./run test" in readme
+
+
+# --- registration, against the installed extension -------------------------------------------
+
+def _our_classes(bpy) -> set[str]:
+    names = set()
+    for name in dir(bpy.types):
+        if name.startswith(("VOICEANIM_", "VoiceAnim")):
+            names.add(name)
+    return names
+
+
+def _our_handlers(bpy) -> list[str]:
+    found = []
+    for attr in dir(bpy.app.handlers):
+        handlers = getattr(bpy.app.handlers, attr)
+        if isinstance(handlers, list):
+            for fn in handlers:
+                if "voice_anim" in getattr(fn, "__module__", "") or "voice_anim" in repr(fn):
+                    found.append(f"{attr}:{fn}")
+    return found
+
+
+def _our_draw_handlers_and_timers(bpy) -> list[str]:
+    found = []
+    for name, module in list(sys.modules.items()):
+        if not name.startswith(ADDON_MODULE) or module is None:
+            continue
+        for value in vars(module).values():
+            if callable(value) and getattr(value, "__module__", "") == name:
+                try:
+                    if bpy.app.timers.is_registered(value):
+                        found.append(f"timer {name}.{value.__name__}")
+                except (TypeError, ValueError):
+                    pass
+    return found
+
+
+def test_register_unregister_register_leaks_nothing(blender):
+    import addon_utils
+
+    bpy = blender
+    registered = _our_classes(bpy)
+    assert "VOICEANIM_OT_add_character" in registered
+    assert hasattr(bpy.types.Scene, "voice_anim") and hasattr(bpy.types.Object, "voice_anim")
+
+    addon_utils.disable(ADDON_MODULE, default_set=True)
+    assert _our_classes(bpy) == set(), "classes left registered after unregister"
+    assert not hasattr(bpy.types.Scene, "voice_anim")
+    assert not hasattr(bpy.types.Object, "voice_anim")
+    assert _our_handlers(bpy) == []
+    assert _our_draw_handlers_and_timers(bpy) == []
+
+    addon_utils.enable(ADDON_MODULE, default_set=True, handle_error=_raise)
+    assert _our_classes(bpy) == registered
+    assert hasattr(bpy.types.Scene, "voice_anim")
+    assert bpy.ops.voiceanim.add_character() == {'FINISHED'}
+
+
+def _raise(exc):
+    raise exc
+
+
+def test_naming_conventions(blender):
+    bpy = blender
+    for name in _our_classes(bpy):
+        cls = getattr(bpy.types, name)
+        if "_OT_" in name:
+            prefix, _, op = name.partition("_OT_")
+            assert prefix == "VOICEANIM"
+            idname = cls.bl_rna.identifier if hasattr(cls, "bl_rna") else name
+            assert idname == name
+            assert hasattr(bpy.ops.voiceanim, op), f"{name} should be bpy.ops.voiceanim.{op}"
+            assert cls.__doc__ and cls.__doc__.strip(), f"{name} needs a docstring (its tooltip)"
+        elif "_PT_" in name:
+            assert name.startswith("VOICEANIM_PT_")
+            assert getattr(cls, "bl_category", "Voice Anim") == "Voice Anim"
+            assert cls.bl_space_type == 'VIEW_3D' and cls.bl_region_type == 'UI'
+    prefs = bpy.context.preferences.addons[ADDON_MODULE].preferences
+    assert prefs is not None and type(prefs).bl_idname == ADDON_MODULE
+
+
+def test_operator_properties_are_documented(blender):
+    bpy = blender
+    for name in _our_classes(bpy):
+        if "_OT_" not in name:
+            continue
+        op = getattr(bpy.ops.voiceanim, name.partition("_OT_")[2])
+        for prop in op.get_rna_type().properties:
+            if prop.identifier == "rna_type" or prop.is_hidden:
+                continue
+            assert prop.name, f"{name}.{prop.identifier} has no name"
+            assert prop.description, f"{name}.{prop.identifier} has no description"
+
+
+def test_settings_live_in_one_group_per_datablock(blender):
+    bpy = blender
+    scene_props = {p.identifier for p in bpy.types.Scene.bl_rna.properties}
+    object_props = {p.identifier for p in bpy.types.Object.bl_rna.properties}
+    ours_scene = {p for p in scene_props if "voice" in p.lower()}
+    ours_object = {p for p in object_props if "voice" in p.lower()}
+    assert ours_scene == {"voice_anim"}
+    assert ours_object == {"voice_anim"}
+    settings = bpy.context.scene.voice_anim
+    for group in ("retarget", "nav", "voice", "commands"):
+        assert hasattr(settings, group)
+
+
+def test_registration_survives_missing_optional_dependencies(built_zip, tmp_path):
+    """No PortAudio, no vosk, no sounddevice: the add-on still registers and says why."""
+    code = f"""
+import sys, os
+for name in ("sounddevice", "_sounddevice", "vosk", "pocketsphinx"):
+    sys.modules[name] = None
+import bpy, addon_utils
+r = bpy.ops.extensions.package_install_files(filepath={str(built_zip)!r}, repo="user_default", enable_on_install=True)
+assert r == {{'FINISHED'}}, r
+assert {ADDON_MODULE!r} in bpy.context.preferences.addons
+assert hasattr(bpy.types.Scene, "voice_anim")
+assert bpy.ops.voiceanim.add_character() == {{'FINISHED'}}
+print("registered-ok")
+"""
+    env = dict(os.environ, BLENDER_USER_RESOURCES=str(tmp_path / "profile"))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    assert "registered-ok" in out.stdout, out.stdout + out.stderr

@@ -5,8 +5,8 @@ import math
 from pathlib import Path
 
 
-def make_ground(bpy, size=24.0, ramp=(4.0, -2.0, 4.0, 6.0, 0.8)):
-    """A flat ground with a ramp: (x, y, width, length, height)."""
+def make_ground(bpy, size=24.0, ramp=(3.0, 1.0, 5.0, 8.0, 0.6)):
+    """A flat ground with a ramp up to a plateau: (x, y, width, length, height), metres."""
     import bmesh
 
     mesh = bpy.data.meshes.new("Ground")
@@ -15,9 +15,12 @@ def make_ground(bpy, size=24.0, ramp=(4.0, -2.0, 4.0, 6.0, 0.8)):
     rx, ry, rw, rl, rh = ramp
     for v in bm.verts:
         x, y = v.co.x, v.co.y
-        if abs(x - rx) <= rw / 2 and ry - rl / 2 <= y <= ry + rl / 2:
-            t = (y - (ry - rl / 2)) / rl  # rises along +Y, then a plateau edge
-            v.co.z = rh * min(1.0, t * 1.5)
+        # gentle rise along +Y over the first half, plateau after; soft 1 m shoulders on the sides
+        along = min(1.0, max(0.0, (y - (ry - rl / 2)) / (rl / 2)))
+        if y > ry + rl / 2:
+            along = max(0.0, 1.0 - (y - (ry + rl / 2)) / 1.5)
+        side = min(1.0, max(0.0, (rw / 2 + 1.0 - abs(x - rx)) / 1.0))
+        v.co.z = rh * along * side
     bm.to_mesh(mesh)
     bm.free()
     obj = bpy.data.objects.new("Ground", mesh)
@@ -33,7 +36,7 @@ def add_camera_and_light(bpy):
     cam_data = bpy.data.cameras.new("Camera")
     cam = bpy.data.objects.new("Camera", cam_data)
     scene.collection.objects.link(cam)
-    cam.location = (0.0, -19.0, 14.0)
+    cam.location = (0.0, -21.0, 17.0)
     cam.rotation_euler = (math.radians(55), 0.0, 0.0)
     scene.camera = cam
     sun_data = bpy.data.lights.new("Sun", 'SUN')

@@ -1,0 +1,680 @@
+"""BVH reading, writing and normalisation (numpy only, no bpy).
+
+:func:`read_bvh` parses any hierarchy (several roots too), any channel order per joint, position
+channels on any joint, End Sites, tabs, CRLF, numbers such as ``.0083333`` and a declared frame
+count that differs from the data (accepted with a warning in ``Motion.warnings``). Malformed input
+raises :class:`~voice_anim.errors.BVHError` with the line number; the parser is iterative (no
+recursion), reads each token once, and so never hangs on garbage (fuzzed in
+``tests/test_bvh_fuzz.py``).
+
+A :class:`Motion` keeps the clip in FILE units and axes. Position channels carry the *full* local
+translation of their joint (what Blender's exporter and the Bandai-Namco files write), so a
+component that has a channel replaces the OFFSET component; components without a channel keep the
+OFFSET. :func:`normalize` returns a copy in Y-up metres (it detects CMU units of about 5.6 cm,
+centimetres, inches, metres and millimetres, and Z-up files) and records what it did in
+``Motion.meta`` (``unit_scale`` metres per file unit, ``up``).
+
+Additions beyond the shared API:
+
+* ``Motion.meta``: a dict of facts gathered on the way (``unit_scale``, ``up``, ``source_units``).
+* ``Motion.end_site_positions()``: (F, J, 3) world position of each joint's End Site (NaN where
+  the joint has none).
+* ``Motion.from_arrays(names, parents, offsets, local_quaternions, root_positions, frame_time,
+  ...)``: builds a Motion with ZXY rotation channels (root also XYZ position channels).
+* ``Motion.rotation_orders``: per joint, the applied rotation order (``'YXZ'`` for channels
+  ``Zrotation Xrotation Yrotation``), ``''`` for a joint without rotation channels.
+* ``Motion.subset_frames(index)`` and ``Motion.resample(fps)``.
+"""
+from __future__ import annotations
+
+import io
+import os
+import re
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import rotations as rot
+from .errors import BVHError
+
+__all__ = ["BVHJoint", "Motion", "read_bvh", "write_bvh", "normalize", "BVHError",
+           "CMU_UNIT_METRES"]
+
+CMU_UNIT_METRES = 0.056444  # cgspeed CMU files: (1/0.45) inch, about 5.6 cm
+
+_CHANNEL_NAMES = {c.lower(): c for c in
+                  ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")}
+_TOKEN = re.compile(r"[{}]|[^\s{}]+")
+_MAX_CHANNELS = 6
+
+
+@dataclass
+class BVHJoint:
+    """One joint of a BVH hierarchy."""
+
+    name: str
+    parent: int  # index into Motion.joints, -1 for a root
+    offset: np.ndarray  # (3,) rest offset from the parent joint, file units
+    channels: list[str]  # e.g. ['Xposition', ..., 'Zrotation', 'Xrotation', 'Yrotation']
+    end_site: np.ndarray | None = None  # (3,) End Site offset, if the joint has one
+
+
+@dataclass
+class Motion:
+    """A parsed clip: hierarchy plus channel values, in file units and axes."""
+
+    joints: list[BVHJoint]
+    frame_time: float
+    channel_data: np.ndarray  # (F, C) float, all channels of all joints in hierarchy order
+    path: str | None = None
+    warnings: list[str] = field(default_factory=list)
+    meta: dict = field(default_factory=dict)
+
+    # ----------------------------------------------------------------- structure
+    @property
+    def names(self) -> list[str]:
+        return [j.name for j in self.joints]
+
+    @property
+    def parents(self) -> np.ndarray:
+        return np.array([j.parent for j in self.joints], dtype=np.int64)
+
+    @property
+    def offsets(self) -> np.ndarray:
+        return np.array([j.offset for j in self.joints], float).reshape(-1, 3)
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.channel_data.shape[0])
+
+    @property
+    def fps(self) -> float:
+        return 1.0 / self.frame_time if self.frame_time > 0 else 0.0
+
+    def index(self, name: str) -> int:
+        return self.names.index(name)
+
+    def children(self, i: int) -> list[int]:
+        return [k for k, j in enumerate(self.joints) if j.parent == i]
+
+    def _channel_starts(self) -> np.ndarray:
+        counts = np.array([len(j.channels) for j in self.joints], dtype=np.int64)
+        return np.concatenate([[0], np.cumsum(counts)[:-1]]) if len(counts) else counts
+
+    @property
+    def rotation_orders(self) -> list[str]:
+        out = []
+        for j in self.joints:
+            axes = "".join(c[0] for c in j.channels if c.endswith("rotation"))
+            out.append(rot.bvh_channel_order_to_applied(axes))
+        return out
+
+    # ----------------------------------------------------------------- local values
+    def local_rotations(self) -> np.ndarray:
+        """(F, J, 4) quaternions (w, x, y, z) of each joint's channels, per-joint order."""
+        F, J = self.n_frames, len(self.joints)
+        out = rot.qidentity((F, J))
+        starts = self._channel_starts()
+        # group joints with the same rotation channel layout: one vectorized pass per group
+        groups: dict[tuple, list[tuple[int, list[int]]]] = {}
+        for ji, joint in enumerate(self.joints):
+            cols = [int(starts[ji] + k) for k, c in enumerate(joint.channels) if c.endswith("rotation")]
+            axes = tuple(c[0] for c in joint.channels if c.endswith("rotation"))
+            if cols:
+                groups.setdefault(axes, []).append((ji, cols))
+        for axes, members in groups.items():
+            idx = np.array([m[0] for m in members])
+            cols = np.array([m[1] for m in members])  # (G, n)
+            ang = np.radians(self.channel_data[:, cols])  # (F, G, n)
+            q = rot.qidentity(ang.shape[:2])
+            for k, axis in enumerate(axes):  # channel list is outermost first: R = R1 R2 R3
+                q = rot.qmul(q, rot.axis_quat(axis, ang[..., k]))
+            out[:, idx] = q
+        return out
+
+    def local_positions(self) -> np.ndarray:
+        """(F, J, 3) local translation: OFFSET, with channel values replacing components that
+        have position channels (full local translation, see module docstring)."""
+        F = self.n_frames
+        pos = np.broadcast_to(self.offsets, (F, len(self.joints), 3)).copy()
+        starts = self._channel_starts()
+        for ji, joint in enumerate(self.joints):
+            for k, c in enumerate(joint.channels):
+                if c.endswith("position"):
+                    pos[:, ji, "XYZ".index(c[0])] = self.channel_data[:, starts[ji] + k]
+        return pos
+
+    # ----------------------------------------------------------------- world values
+    def world_transforms(self) -> tuple[np.ndarray, np.ndarray]:
+        """(world_rotations (F,J,4), world_positions (F,J,3)) by forward kinematics."""
+        lq = self.local_rotations()
+        lp = self.local_positions()
+        wq = np.empty_like(lq)
+        wp = np.empty_like(lp)
+        for i, p in enumerate(self.parents):  # parents come first in file order
+            if p < 0:
+                wq[:, i] = lq[:, i]
+                wp[:, i] = lp[:, i]
+            else:
+                wq[:, i] = rot.qmul(wq[:, p], lq[:, i])
+                wp[:, i] = wp[:, p] + rot.qrot(wq[:, p], lp[:, i])
+        return wq, wp
+
+    def world_positions(self) -> np.ndarray:
+        return self.world_transforms()[1]
+
+    def world_rotations(self) -> np.ndarray:
+        return self.world_transforms()[0]
+
+    def end_site_positions(self, world: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+        wq, wp = world if world is not None else self.world_transforms()
+        out = np.full(wp.shape, np.nan)
+        for i, j in enumerate(self.joints):
+            if j.end_site is not None:
+                out[:, i] = wp[:, i] + rot.qrot(wq[:, i], np.asarray(j.end_site, float))
+        return out
+
+    def rest_positions(self) -> np.ndarray:
+        """(J, 3) joint positions of the OFFSET rest pose (all rotations zero)."""
+        off = self.offsets
+        pos = np.zeros_like(off)
+        for i, p in enumerate(self.parents):
+            pos[i] = off[i] if p < 0 else pos[p] + off[i]
+        return pos
+
+    # ----------------------------------------------------------------- editing
+    def copy(self) -> "Motion":
+        joints = [BVHJoint(j.name, j.parent, np.array(j.offset, float), list(j.channels),
+                           None if j.end_site is None else np.array(j.end_site, float))
+                  for j in self.joints]
+        return Motion(joints, self.frame_time, self.channel_data.copy(), self.path,
+                      list(self.warnings), dict(self.meta))
+
+    def subset_frames(self, index) -> "Motion":
+        m = self.copy()
+        m.channel_data = np.ascontiguousarray(self.channel_data[index])
+        return m
+
+    def resample(self, fps: float) -> "Motion":
+        """Nearest-frame resampling to ``fps`` (rotations are not interpolated)."""
+        if fps <= 0:
+            raise BVHError(f"--fps must be positive, got {fps}", self.path)
+        duration = self.n_frames * self.frame_time
+        n = max(1, int(round(duration * fps)))
+        src = np.clip(np.round(np.arange(n) / fps / self.frame_time).astype(int), 0,
+                      self.n_frames - 1)
+        m = self.subset_frames(src)
+        m.frame_time = 1.0 / fps
+        return m
+
+    @classmethod
+    def from_arrays(cls, names, parents, offsets, local_quaternions, root_positions,
+                    frame_time: float, *, end_sites=None, rotation_channels: str = "ZXY",
+                    path: str | None = None, positions=None, meta=None) -> "Motion":
+        """Build a Motion from rest offsets/parents/names, per-frame local quaternions (F,J,4)
+        and root positions (F,3). Every joint gets ``rotation_channels`` (BVH listing order, e.g.
+        ``'ZXY'``); roots also get ``Xposition Yposition Zposition``. ``positions`` (F,J,3), if
+        given, adds full position channels to every joint (Bandai-Namco style). Euler values are
+        made continuous."""
+        names = list(names)
+        parents = np.asarray(parents, dtype=np.int64)
+        offsets = np.asarray(offsets, float).reshape(len(names), 3)
+        lq = rot.qcontinuous(np.asarray(local_quaternions, float).reshape(-1, len(names), 4))
+        F = lq.shape[0]
+        root_positions = np.asarray(root_positions, float).reshape(F, -1)
+        applied = rot.bvh_channel_order_to_applied(rotation_channels)
+        eul = rot.qto_euler(lq, applied)  # (F, J, 3) in applied order
+        eul = np.degrees(rot.unwrap_euler(eul, applied, axis=0))[..., ::-1]  # listing order
+        joints, cols = [], []
+        for i, name in enumerate(names):
+            root = parents[i] < 0
+            chans = []
+            if root or positions is not None:
+                chans += ["Xposition", "Yposition", "Zposition"]
+                if positions is not None:
+                    cols.append(np.asarray(positions, float)[:, i])
+                else:
+                    cols.append(root_positions[:, :3])
+            chans += [f"{a}rotation" for a in rotation_channels]
+            cols.append(eul[:, i])
+            es = None if end_sites is None or end_sites[i] is None else np.asarray(end_sites[i], float)
+            joints.append(BVHJoint(name, int(parents[i]), offsets[i].copy(), chans, es))
+        data = np.concatenate(cols, axis=1) if cols else np.zeros((F, 0))
+        return cls(joints, float(frame_time), data, path, [], dict(meta or {}))
+
+
+# --------------------------------------------------------------------------- reading
+def _decode(raw: bytes) -> str:
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        return raw.decode("latin-1")
+
+
+def read_bvh(path_or_text, *, path: str | None = None) -> Motion:
+    """Parse a BVH file (path) or BVH text. Raises BVHError(message, path, line)."""
+    if isinstance(path_or_text, (bytes, bytearray)):
+        text = _decode(bytes(path_or_text))
+    elif isinstance(path_or_text, Path) or (isinstance(path_or_text, str) and "\n" not in path_or_text
+                                            and not path_or_text.lstrip().upper().startswith("HIERARCHY")):
+        path = str(path_or_text)
+        try:
+            with open(path, "rb") as fh:
+                text = _decode(fh.read())
+        except OSError as exc:
+            raise BVHError(f"cannot read the file ({exc.strerror or exc}); check the path", path) from None
+    else:
+        text = str(path_or_text)
+    return _parse(text, path)
+
+
+def _parse(text: str, path: str | None) -> Motion:
+    lines = text.splitlines()
+    warnings: list[str] = []
+    # ---- hierarchy: tokens with their 1-based line numbers, up to the MOTION keyword
+    tokens: list[tuple[str, int]] = []
+    motion_line = None
+    for ln, line in enumerate(lines, 1):
+        toks = _TOKEN.findall(line)
+        if toks and toks[0].upper() == "MOTION":
+            motion_line = ln
+            break
+        tokens.extend((t, ln) for t in toks)
+    pos = 0
+    n_tok = len(tokens)
+
+    def err(msg, ln=None):
+        if ln is None:
+            ln = tokens[min(pos, n_tok - 1)][1] if n_tok else 1
+        return BVHError(msg, path, ln)
+
+    def take(what: str) -> tuple[str, int]:
+        nonlocal pos
+        if pos >= n_tok:
+            last = tokens[-1][1] if n_tok else 1
+            raise BVHError(f"file ends inside the HIERARCHY while expecting {what}; "
+                           "the file is truncated or not a BVH file", path,
+                           motion_line or last)
+        t = tokens[pos]
+        pos += 1
+        return t
+
+    def number(what: str) -> float:
+        t, ln = take(what)
+        try:
+            v = float(t)
+        except ValueError:
+            raise BVHError(f"expected a number for {what}, found {t!r}", path, ln) from None
+        if not np.isfinite(v):
+            raise BVHError(f"{what} is not a finite number ({t!r})", path, ln)
+        return v
+
+    if not n_tok or tokens[0][0].upper() != "HIERARCHY":
+        found = tokens[0][0] if n_tok else ("MOTION" if motion_line else "nothing")
+        raise BVHError(f"a BVH file starts with HIERARCHY, found {found!r}; is this a BVH file?",
+                       path, tokens[0][1] if n_tok else 1)
+    pos = 1
+    joints: list[BVHJoint] = []
+    stack: list[int | None] = []  # open braces: joint index, or None for an End Site
+    seen_names: set[str] = set()
+    while pos < n_tok:
+        t, ln = take("ROOT, JOINT, End Site or '}'")
+        kw = t.upper()
+        if kw in ("ROOT", "JOINT"):
+            if kw == "JOINT" and (not stack or stack[-1] is None):
+                raise BVHError("JOINT outside of a ROOT block", path, ln)
+            if kw == "ROOT" and stack:
+                raise BVHError("ROOT inside another joint; a ROOT starts a new hierarchy", path, ln)
+            name_parts = []
+            while pos < n_tok and tokens[pos][0] != "{" and tokens[pos][1] == ln:
+                name_parts.append(tokens[pos][0])
+                pos += 1
+            if not name_parts:
+                raise BVHError(f"{kw} without a joint name", path, ln)
+            name = " ".join(name_parts)
+            if name in seen_names:
+                base, k = name, 2
+                while f"{base}.{k}" in seen_names:
+                    k += 1
+                name = f"{base}.{k}"
+                warnings.append(f"line {ln}: duplicate joint name {base!r} renamed to {name!r}")
+            seen_names.add(name)
+            b, bln = take("'{'")
+            if b != "{":
+                raise BVHError(f"expected '{{' after {kw} {name}, found {b!r}", path, bln)
+            o, oln = take("OFFSET")
+            if o.upper() != "OFFSET":
+                raise BVHError(f"expected OFFSET in joint {name}, found {o!r}", path, oln)
+            off = np.array([number(f"the OFFSET of {name}") for _ in range(3)])
+            channels: list[str] = []
+            if pos < n_tok and tokens[pos][0].upper() == "CHANNELS":
+                _, cln = take("CHANNELS")
+                cnt_t, cnt_ln = take("the channel count")
+                try:
+                    cnt = int(cnt_t)
+                except ValueError:
+                    raise BVHError(f"channel count of {name} must be an integer, found {cnt_t!r}",
+                                   path, cnt_ln) from None
+                if not 0 <= cnt <= _MAX_CHANNELS:
+                    raise BVHError(f"joint {name} declares {cnt} channels; a BVH joint has 0 to 6",
+                                   path, cnt_ln)
+                for _ in range(cnt):
+                    c, chln = take(f"a channel name of {name}")
+                    canon = _CHANNEL_NAMES.get(c.lower())
+                    if canon is None:
+                        raise BVHError(f"unknown channel {c!r} in joint {name}; expected one of "
+                                       "Xposition Yposition Zposition Xrotation Yrotation Zrotation "
+                                       f"(declared count {cnt})", path, chln)
+                    if canon in channels:
+                        raise BVHError(f"channel {canon} repeated in joint {name}", path, chln)
+                    channels.append(canon)
+            parent = stack[-1] if stack else -1
+            joints.append(BVHJoint(name, -1 if parent is None else parent, off, channels))
+            stack.append(len(joints) - 1)
+        elif kw == "END":
+            s, sln = take("Site")
+            if s.upper() != "SITE":
+                raise BVHError(f"expected 'End Site', found 'End {s}'", path, sln)
+            if not stack or stack[-1] is None:
+                raise BVHError("End Site outside of a joint", path, ln)
+            b, bln = take("'{'")
+            if b != "{":
+                raise BVHError(f"expected '{{' after End Site, found {b!r}", path, bln)
+            o, oln = take("OFFSET")
+            if o.upper() != "OFFSET":
+                raise BVHError(f"expected OFFSET in End Site, found {o!r}", path, oln)
+            es = np.array([number("the End Site OFFSET") for _ in range(3)])
+            owner = joints[stack[-1]]
+            if owner.end_site is None:
+                owner.end_site = es
+            stack.append(None)
+        elif t == "}":
+            if not stack:
+                raise BVHError("unmatched '}'", path, ln)
+            stack.pop()
+        else:
+            raise BVHError(f"unexpected {t!r} in HIERARCHY; expected ROOT, JOINT, End Site or '}}'",
+                           path, ln)
+    if stack:
+        raise BVHError(f"{len(stack)} unclosed '{{' at the end of HIERARCHY", path,
+                       motion_line or (tokens[-1][1] if n_tok else 1))
+    if not joints:
+        raise BVHError("HIERARCHY has no ROOT joint", path, tokens[0][1] if n_tok else 1)
+    if motion_line is None:
+        raise BVHError("no MOTION section; the file is truncated", path, len(lines))
+
+    # ---- motion header
+    li = motion_line  # index of the next line (0-based == motion_line)
+
+    def header(label: str) -> tuple[str, int]:
+        nonlocal li
+        while li < len(lines) and not lines[li].strip():
+            li += 1
+        if li >= len(lines):
+            raise BVHError(f"MOTION section ends before '{label}'", path, len(lines))
+        line = lines[li].strip()
+        li += 1
+        key, sep, value = line.partition(":")
+        if not sep or " ".join(key.split()).lower() != label.lower():
+            raise BVHError(f"expected '{label}: ...', found {line[:60]!r}", path, li)
+        return value.strip(), li
+
+    v, vln = header("Frames")
+    try:
+        declared = int(float(v))
+    except ValueError:
+        raise BVHError(f"frame count must be a number, found {v!r}", path, vln) from None
+    v, vln = header("Frame Time")
+    try:
+        frame_time = float(v)
+    except ValueError:
+        raise BVHError(f"frame time must be a number, found {v!r}", path, vln) from None
+    if not np.isfinite(frame_time) or frame_time <= 0:
+        raise BVHError(f"frame time must be a positive number of seconds, found {v!r}", path, vln)
+
+    n_ch = sum(len(j.channels) for j in joints)
+    data_lines = lines[li:]
+    data = _parse_frames(data_lines, li + 1, n_ch, path, warnings)
+    if declared != data.shape[0]:
+        warnings.append(f"header declares {declared} frames but the file has {data.shape[0]}; "
+                        f"using {data.shape[0]}")
+    if data.shape[0] == 0:
+        warnings.append("the file has no frames")
+    return Motion(joints, frame_time, data, path, warnings, {})
+
+
+def _parse_frames(data_lines: list[str], first_line: int, n_ch: int, path, warnings) -> np.ndarray:
+    """Frame rows -> (F, C) array. Fast path: one split + one float conversion."""
+    blob = "\n".join(data_lines)
+    tokens = blob.split()
+    if n_ch == 0:
+        return np.zeros((sum(1 for ln in data_lines if ln.strip()), 0))
+    try:
+        values = np.array(tokens, dtype=float)
+    except ValueError:
+        values = None
+    if values is not None and len(values) % n_ch == 0 and np.isfinite(values).all():
+        rows = [ln for ln in data_lines if ln.strip()]
+        if len(rows) * n_ch != len(values):
+            warnings.append(f"frame rows are not one per line; read {len(values) // n_ch} frames "
+                            f"of {n_ch} values")
+        return values.reshape(-1, n_ch)
+    # Slow path: locate the bad line, accept a truncated last frame with a warning.
+    frames = []
+    nonblank = [(k, ln) for k, ln in enumerate(data_lines) if ln.strip()]
+    for idx, (k, ln) in enumerate(nonblank):
+        parts = ln.split()
+        lineno = first_line + k
+        try:
+            row = np.array(parts, dtype=float)
+        except ValueError:
+            bad = next(p for p in parts if not _is_float(p))
+            raise BVHError(f"frame {idx + 1}: {bad[:30]!r} is not a number", path, lineno) from None
+        if not np.isfinite(row).all():
+            raise BVHError(f"frame {idx + 1} holds a non-finite value (nan/inf)", path, lineno)
+        if len(row) != n_ch:
+            if idx == len(nonblank) - 1 and len(row) < n_ch:
+                warnings.append(f"line {lineno}: last frame has {len(row)} of {n_ch} values "
+                                "(truncated file); dropped it")
+                break
+            raise BVHError(f"frame {idx + 1} has {len(row)} values but the HIERARCHY declares "
+                           f"{n_ch} channels", path, lineno)
+        frames.append(row)
+    return np.array(frames, float).reshape(-1, n_ch)
+
+
+def _is_float(s: str) -> bool:
+    try:
+        float(s)
+        return True
+    except ValueError:
+        return False
+
+
+# --------------------------------------------------------------------------- writing
+def _format_rows(data: np.ndarray, decimals: int = 6) -> str:
+    buf = io.StringIO()
+    if data.size:
+        np.savetxt(buf, np.round(data, decimals) + 0.0, fmt=f"%.{decimals}g", delimiter=" ")
+    return buf.getvalue()
+
+
+def motion_to_text(motion: Motion, decimals: int = 6) -> str:
+    out = ["HIERARCHY"]
+    children: dict[int, list[int]] = {}
+    for i, j in enumerate(motion.joints):
+        children.setdefault(j.parent, []).append(i)
+    fmt = lambda v: " ".join(f"{float(x):.6f}" for x in v)  # noqa: E731
+
+    # iterative DFS that emits open/close lines
+    stack: list[tuple[int, int]] = [(r, 0) for r in reversed(children.get(-1, []))]
+    events: list = []
+    while stack:
+        i, depth = stack.pop()
+        if i < 0:  # close marker
+            events.append(("close", -i - 1, depth))
+            continue
+        events.append(("open", i, depth))
+        stack.append((-i - 1, depth))
+        for c in reversed(children.get(i, [])):
+            stack.append((c, depth + 1))
+    for kind, i, depth in events:
+        j = motion.joints[i]
+        ind = "\t" * depth
+        if kind == "open":
+            out.append(f"{ind}{'ROOT' if j.parent < 0 else 'JOINT'} {j.name}")
+            out.append(f"{ind}{{")
+            out.append(f"{ind}\tOFFSET {fmt(j.offset)}")
+            if j.channels:
+                out.append(f"{ind}\tCHANNELS {len(j.channels)} {' '.join(j.channels)}")
+        else:
+            if j.end_site is not None:
+                out += [f"{ind}\tEnd Site", f"{ind}\t{{", f"{ind}\t\tOFFSET {fmt(j.end_site)}",
+                        f"{ind}\t}}"]
+            out.append(f"{ind}}}")
+    out += ["MOTION", f"Frames: {motion.n_frames}", f"Frame Time: {motion.frame_time:.7f}"]
+    return "\n".join(out) + "\n" + _format_rows(motion.channel_data, decimals)
+
+
+def write_bvh(path, motion: Motion, *, decimals: int = 6) -> str:
+    """Write ``motion`` to ``path`` atomically (temp file in the same folder + os.replace).
+    Returns the path written."""
+    path = os.fspath(path)
+    text = motion_to_text(motion, decimals)
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".bvh", dir=folder)
+    try:
+        with os.fdopen(fd, "w", newline="\n") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    return path
+
+
+# --------------------------------------------------------------------------- normalisation
+_UP_TO_Y = {  # rotation matrix taking the detected up axis onto +Y (right-handed)
+    "Y": np.eye(3),
+    "-Y": np.diag([1.0, -1.0, -1.0]),
+    "Z": np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]]),  # (x, y, z) -> (x, z, -y)
+    "-Z": np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]]),
+    "X": np.array([[0, 1.0, 0], [-1.0, 0, 0], [0, 0, 1.0]]),
+    "-X": np.array([[0, -1.0, 0], [1.0, 0, 0], [0, 0, 1.0]]),
+}
+_UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254, "in": 0.0254, "cmu": CMU_UNIT_METRES,
+          "dm": 0.1}
+
+
+def _sample_world(motion: Motion, n: int = 60) -> np.ndarray:
+    F = motion.n_frames
+    if F == 0:
+        return motion.rest_positions()[None]
+    idx = np.unique(np.linspace(0, F - 1, min(F, n)).astype(int))
+    return motion.subset_frames(idx).world_positions()
+
+
+def detect_up(motion: Motion) -> str:
+    """Up axis of the file ('Y', 'Z', '-Y', ...): head above feet over the clip when names say
+    which joints those are, else the axis of the largest extent of the posed skeleton."""
+    names = [n.lower() for n in motion.names]
+    head = [i for i, n in enumerate(names) if "head" in n and "end" not in n]
+    feet = [i for i, n in enumerate(names) if any(k in n for k in ("foot", "ankle", "toe"))]
+    world = _sample_world(motion)
+    if head and feet:
+        v = np.median(world[:, head].mean(1) - world[:, feet].mean(1), axis=0)
+    else:
+        ext = world.max(axis=(0, 1)) - world.min(axis=(0, 1))
+        axis = int(np.argmax(ext))
+        v = np.zeros(3)
+        root = world[:, 0].mean(0)[axis]
+        v[axis] = 1.0 if world[..., axis].max() - root >= root - world[..., axis].min() else -1.0
+    axis = int(np.argmax(np.abs(v)))
+    name = "XYZ"[axis]
+    return name if v[axis] >= 0 else "-" + name
+
+
+def detect_unit_scale(motion: Motion, up: str = "Y") -> tuple[float, str]:
+    """(metres per file unit, unit name) from the skeleton height along ``up``."""
+    names = motion.names
+    if {"Hips", "LowerBack", "LHipJoint", "RHipJoint"} <= set(names):
+        return CMU_UNIT_METRES, "cmu"
+    ax = "XYZ".index(up[-1])
+    rest = motion.rest_positions()
+    ends = [rest[i] + j.end_site for i, j in enumerate(motion.joints) if j.end_site is not None]
+    pts = np.concatenate([rest, np.array(ends).reshape(-1, 3)], axis=0)
+    h_rest = float(np.ptp(pts[:, ax]))
+    h_pose = float(np.ptp(_sample_world(motion, 20)[..., ax], axis=1).max())
+    h = max(h_rest, h_pose)
+    if h <= 0:
+        return 1.0, "m"
+    if h < 3.5:
+        return 1.0, "m"
+    if h < 9:
+        return 0.25, "dm"  # unusual; rare
+    if h < 45:
+        return CMU_UNIT_METRES, "cmu"
+    if h < 90:
+        return 0.0254, "inch"
+    if h < 400:
+        return 0.01, "cm"
+    return 0.001, "mm"
+
+
+def normalize(motion: Motion, *, units: str | float = "auto", up: str = "auto") -> Motion:
+    """Copy of ``motion`` in Y-up metres. ``units``: 'auto', a name (m, cm, mm, inch, cmu) or
+    metres per file unit; ``up``: 'auto' or 'Y', 'Z', '-Z', ..."""
+    if motion.meta.get("normalized"):
+        return motion
+    up_axis = detect_up(motion) if up == "auto" else up.upper()
+    if up_axis not in _UP_TO_Y:
+        raise BVHError(f"unknown up axis {up!r}; use auto, Y, Z, -Y, -Z, X or -X", motion.path)
+    if units == "auto":
+        scale, unit_name = detect_unit_scale(motion, up_axis)
+    elif isinstance(units, str):
+        if units.lower() not in _UNITS:
+            raise BVHError(f"unknown units {units!r}; use auto, m, cm, mm, inch or cmu", motion.path)
+        scale, unit_name = _UNITS[units.lower()], units.lower()
+    else:
+        scale, unit_name = float(units), "custom"
+    out = motion.copy()
+    if up_axis == "Y":
+        for j in out.joints:
+            j.offset = j.offset * scale
+            if j.end_site is not None:
+                j.end_site = j.end_site * scale
+        starts = out._channel_starts()
+        for ji, j in enumerate(out.joints):
+            for k, c in enumerate(j.channels):
+                if c.endswith("position"):
+                    out.channel_data[:, starts[ji] + k] *= scale
+    else:
+        m = _UP_TO_Y[up_axis]
+        qm = rot.qfrom_matrix(m)
+        lq = motion.local_rotations()
+        lq = rot.qmul(rot.qmul(qm, lq), rot.qconj(qm))
+        lp = motion.local_positions() * scale @ m.T
+        has_pos = [any(c.endswith("position") for c in j.channels) for j in motion.joints]
+        joints, cols = [], []
+        for i, j in enumerate(motion.joints):
+            chans = []
+            if has_pos[i]:
+                chans += ["Xposition", "Yposition", "Zposition"]
+                cols.append(lp[:, i])
+            if any(c.endswith("rotation") for c in j.channels) or i == 0:
+                chans += ["Zrotation", "Xrotation", "Yrotation"]
+                e = rot.qto_euler(lq[:, i], "YXZ")
+                cols.append(np.degrees(rot.unwrap_euler(e, "YXZ"))[:, ::-1])
+            es = None if j.end_site is None else m @ j.end_site * scale
+            joints.append(BVHJoint(j.name, j.parent, m @ j.offset * scale, chans, es))
+        out = Motion(joints, motion.frame_time,
+                     np.concatenate(cols, axis=1) if cols else np.zeros((motion.n_frames, 0)),
+                     motion.path, list(motion.warnings), dict(motion.meta))
+    out.meta.update(normalized=True, unit_scale=scale, source_units=unit_name, up=up_axis)
+    return out

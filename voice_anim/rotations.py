@@ -1,0 +1,254 @@
+"""Rotation math for the core: quaternions, matrices and Euler angles, vectorized with numpy.
+
+Conventions:
+
+* Quaternions are ``(w, x, y, z)`` arrays with the components on the last axis, unit length,
+  acting on column vectors (``v' = q v q*``). Any leading shape broadcasts: ``(F, J, 4)``.
+* Rotation matrices act on column vectors; their columns are the rotated basis axes.
+* An Euler *order* is a string of axes in the order they are **applied** (Blender's
+  ``rotation_mode`` meaning): ``'XYZ'`` is the matrix ``Rz @ Ry @ Rx``. A BVH ``CHANNELS`` line
+  lists axes the other way round (``Zrotation Xrotation Yrotation`` is ``Rz @ Rx @ Ry``, i.e.
+  the applied order ``'YXZ'``); :func:`bvh_channel_order_to_applied` converts.
+* Angles are radians unless a name says ``deg``.
+
+The Euler extraction follows Shoemake's "Euler angle conversion" (Graphics Gems IV) generalised
+to the six Tait-Bryan orders; continuity helpers follow Blender's ``make_compatible``.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "qmul", "qconj", "qinv", "qnormalize", "qrot", "qidentity", "qfrom_axis_angle",
+    "qbetween", "qto_matrix", "qfrom_matrix", "qfrom_euler", "qto_euler", "matrix_from_euler",
+    "matrix_to_euler", "qcontinuous", "unwrap_euler", "qangle", "bvh_channel_order_to_applied",
+    "qslerp", "axis_quat",
+]
+
+_AXIS = {"X": 0, "Y": 1, "Z": 2}
+
+
+def qidentity(shape=()) -> np.ndarray:
+    q = np.zeros(tuple(shape) + (4,))
+    q[..., 0] = 1.0
+    return q
+
+
+def qnormalize(q: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(q, axis=-1, keepdims=True)
+    return q / np.where(n < 1e-12, 1.0, n)
+
+
+def qconj(q: np.ndarray) -> np.ndarray:
+    return q * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+qinv = qconj  # unit quaternions only
+
+
+def qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product ``a * b`` (apply ``b`` first, then ``a``)."""
+    aw, ax, ay, az = np.moveaxis(np.asarray(a, float), -1, 0)
+    bw, bx, by, bz = np.moveaxis(np.asarray(b, float), -1, 0)
+    return np.stack([
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ], axis=-1)
+
+
+def qrot(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate vectors ``v`` (..., 3) by unit quaternions ``q`` (..., 4)."""
+    q = np.asarray(q, float)
+    v = np.asarray(v, float)
+    w = q[..., :1]
+    u = q[..., 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def qfrom_axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    axis = np.asarray(axis, float)
+    n = np.linalg.norm(axis, axis=-1, keepdims=True)
+    axis = axis / np.where(n < 1e-12, 1.0, n)
+    half = 0.5 * np.asarray(angle, float)[..., None]
+    return np.concatenate([np.cos(half), np.sin(half) * axis], axis=-1)
+
+
+def axis_quat(axis: str, angle: np.ndarray) -> np.ndarray:
+    """Quaternion of a rotation by ``angle`` about the basis axis ``'X'``, ``'Y'`` or ``'Z'``."""
+    angle = np.asarray(angle, float)
+    q = np.zeros(angle.shape + (4,))
+    q[..., 0] = np.cos(0.5 * angle)
+    q[..., 1 + _AXIS[axis]] = np.sin(0.5 * angle)
+    return q
+
+
+def qbetween(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Shortest-arc rotation taking direction ``u`` onto direction ``v`` (any lengths)."""
+    u = np.asarray(u, float)
+    v = np.asarray(v, float)
+    u, v = np.broadcast_arrays(u, v)
+    un = u / np.maximum(np.linalg.norm(u, axis=-1, keepdims=True), 1e-12)
+    vn = v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+    d = np.sum(un * vn, axis=-1, keepdims=True)
+    c = np.cross(un, vn)
+    q = np.concatenate([1.0 + d, c], axis=-1)
+    # Opposite vectors: rotate by pi about any axis perpendicular to u.
+    opposite = (1.0 + d[..., 0]) < 1e-9
+    if np.any(opposite):
+        uo = un[opposite]
+        alt = np.where(np.abs(uo[:, :1]) < 0.9, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))
+        perp = np.cross(uo, alt)
+        perp /= np.linalg.norm(perp, axis=-1, keepdims=True)
+        q[opposite] = np.concatenate([np.zeros((len(uo), 1)), perp], axis=-1)
+    return qnormalize(q)
+
+
+def qangle(q: np.ndarray) -> np.ndarray:
+    """Rotation angle of each quaternion, in [0, pi]."""
+    return 2.0 * np.arccos(np.clip(np.abs(q[..., 0]), 0.0, 1.0))
+
+
+def qto_matrix(q: np.ndarray) -> np.ndarray:
+    q = qnormalize(np.asarray(q, float))
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    m = np.empty(q.shape[:-1] + (3, 3))
+    m[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    m[..., 0, 1] = 2 * (x * y - w * z)
+    m[..., 0, 2] = 2 * (x * z + w * y)
+    m[..., 1, 0] = 2 * (x * y + w * z)
+    m[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    m[..., 1, 2] = 2 * (y * z - w * x)
+    m[..., 2, 0] = 2 * (x * z - w * y)
+    m[..., 2, 1] = 2 * (y * z + w * x)
+    m[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return m
+
+
+def qfrom_matrix(m: np.ndarray) -> np.ndarray:
+    """Quaternion (w >= 0) of rotation matrices (..., 3, 3); robust branch per element."""
+    m = np.asarray(m, float)
+    shape = m.shape[:-2]
+    m = m.reshape(-1, 3, 3)
+    q = np.empty((m.shape[0], 4))
+    tr = m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2]
+    diag = np.stack([m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]], axis=1)
+    best = np.where(tr > diag.max(axis=1), 3, diag.argmax(axis=1))
+    for case in range(4):
+        s = best == case
+        if not np.any(s):
+            continue
+        a = m[s]
+        if case == 3:
+            r = np.sqrt(np.maximum(1.0 + tr[s], 1e-12)) * 2
+            q[s] = np.stack([0.25 * r, (a[:, 2, 1] - a[:, 1, 2]) / r,
+                             (a[:, 0, 2] - a[:, 2, 0]) / r, (a[:, 1, 0] - a[:, 0, 1]) / r], axis=1)
+        else:
+            i = case
+            j, k = (i + 1) % 3, (i + 2) % 3
+            r = np.sqrt(np.maximum(1.0 + a[:, i, i] - a[:, j, j] - a[:, k, k], 1e-12)) * 2
+            out = np.empty((len(a), 4))
+            out[:, 0] = (a[:, k, j] - a[:, j, k]) / r
+            out[:, 1 + i] = 0.25 * r
+            out[:, 1 + j] = (a[:, j, i] + a[:, i, j]) / r
+            out[:, 1 + k] = (a[:, k, i] + a[:, i, k]) / r
+            q[s] = out
+    q *= np.where(q[:, :1] < 0, -1.0, 1.0)
+    return qnormalize(q).reshape(shape + (4,))
+
+
+def qfrom_euler(angles: np.ndarray, order: str) -> np.ndarray:
+    """Quaternion of Euler ``angles`` (..., len(order)) applied in ``order`` (first axis first).
+
+    ``order`` may have fewer than three axes (a locked joint, e.g. ``'X'`` or ``'YX'``).
+    """
+    angles = np.asarray(angles, float)
+    q = qidentity(angles.shape[:-1])
+    for i, axis in enumerate(order):
+        q = qmul(axis_quat(axis, angles[..., i]), q)
+    return q
+
+
+def matrix_from_euler(angles: np.ndarray, order: str) -> np.ndarray:
+    return qto_matrix(qfrom_euler(angles, order))
+
+
+def matrix_to_euler(m: np.ndarray, order: str) -> np.ndarray:
+    """Euler angles (..., 3) in applied ``order`` (a permutation of 'XYZ') of matrices ``m``.
+
+    For ``R = Rk(c) Rj(b) Ri(a)`` with applied order ``i, j, k``, returns ``(a, b, c)``.
+    """
+    m = np.asarray(m, float)
+    i, j, k = (_AXIS[a] for a in order)
+    # parity +1 when (i, j, k) is a cyclic permutation of (0, 1, 2)
+    sign = 1.0 if (j - i) % 3 == 1 else -1.0
+    # R = Rk Rj Ri ; element R[k, i] = -sign * sin(b)
+    sb = np.clip(-sign * m[..., k, i], -1.0, 1.0)
+    b = np.arcsin(sb)
+    cb = np.sqrt(np.maximum(0.0, 1.0 - sb * sb))
+    gimbal = cb < 1e-7
+    a = np.arctan2(sign * m[..., k, j], m[..., k, k])
+    c = np.arctan2(sign * m[..., j, i], m[..., i, i])
+    if np.any(gimbal):
+        # Only a + c (or a - c) is defined: put it all on the first axis.
+        a_g = np.arctan2(-sign * m[..., j, k], m[..., j, j])
+        a = np.where(gimbal, a_g, a)
+        c = np.where(gimbal, 0.0, c)
+    return np.stack([a, b, c], axis=-1)
+
+
+def qto_euler(q: np.ndarray, order: str) -> np.ndarray:
+    return matrix_to_euler(qto_matrix(q), order)
+
+
+def qcontinuous(q: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Flip quaternion signs along ``axis`` (frames) so neighbours lie in one hemisphere."""
+    q = np.moveaxis(np.array(q, float), axis, 0)
+    if len(q) < 2:
+        return np.moveaxis(q, 0, axis)
+    dots = np.sum(q[1:] * q[:-1], axis=-1)
+    flips = np.cumsum(dots < 0, axis=0) % 2
+    sign = np.concatenate([np.ones((1,) + flips.shape[1:]), 1.0 - 2.0 * flips], axis=0)
+    return np.moveaxis(q * sign[..., None], 0, axis)
+
+
+def unwrap_euler(e: np.ndarray, order: str = "XYZ", axis: int = 0, *, alternatives: bool = True) -> np.ndarray:
+    """Make Euler sequences continuous along ``axis`` (frames).
+
+    With ``alternatives`` (three free axes), a frame switches to the equivalent triple
+    ``(a+pi, pi-b, c+pi)`` whenever the raw extraction jumped branch since the previous frame
+    (the branch state is a running parity, so this is vectorized); then 2*pi jumps are unwrapped.
+    ``e`` has the three angles on the last axis, in applied ``order``.
+    """
+    e = np.moveaxis(np.array(e, float), axis, 0)
+    if len(e) < 2:
+        return np.moveaxis(e, 0, axis)
+
+    def wrap(x):
+        return (x + np.pi) % (2 * np.pi) - np.pi
+
+    if alternatives:
+        alt = np.stack([e[..., 0] + np.pi, np.pi - e[..., 1], e[..., 2] + np.pi], axis=-1)
+        d_same = np.abs(wrap(e[1:] - e[:-1])).sum(-1)
+        d_flip = np.abs(wrap(alt[1:] - e[:-1])).sum(-1)
+        flipped = d_flip + 1e-6 < d_same
+        state = np.concatenate([np.zeros((1,) + flipped.shape[1:], bool),
+                                np.cumsum(flipped, axis=0) % 2 == 1], axis=0)
+        e = np.where(state[..., None], alt, e)
+    out = np.unwrap(e, axis=0)
+    return np.moveaxis(out, 0, axis)
+
+
+def qslerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Normalised linear blend (nlerp) of quaternions; good enough for the small blends we do."""
+    t = np.asarray(t, float)[..., None]
+    b = np.where(np.sum(a * b, axis=-1, keepdims=True) < 0, -b, b)
+    return qnormalize((1.0 - t) * a + t * b)
+
+
+def bvh_channel_order_to_applied(channel_axes: str) -> str:
+    """BVH lists rotation channels outermost first (``ZXY`` = ``Rz Rx Ry``); the applied order
+    (innermost first, Blender ``rotation_mode`` meaning) is the reverse (``'YXZ'``)."""
+    return channel_axes[::-1]

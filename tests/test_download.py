@@ -13,6 +13,7 @@ import io
 import stat
 import sys
 import threading
+import time
 import zipfile
 from pathlib import Path
 
@@ -65,7 +66,16 @@ class ModelServer:
                 if route.get("length", True):
                     self.send_header("Content-Length", str(len(body)))
                 self.end_headers()
-                self.wfile.write(sent)
+                delay = route.get("delay", 0.0)
+                step = 16 * 1024 if delay else len(sent)
+                for start in range(0, len(sent), max(1, step)):
+                    try:
+                        self.wfile.write(sent[start:start + step])
+                        self.wfile.flush()
+                    except OSError:  # the client went away (cancelled download)
+                        return
+                    if delay:
+                        time.sleep(delay)
                 self.wfile.flush()
                 if route.get("truncate"):
                     self.close_connection = True

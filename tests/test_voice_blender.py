@@ -1,0 +1,508 @@
+"""The Blender side of voice control, with the real bpy module and the installed extension.
+
+* The timer path: Start Listening with a WAV file as the audio source (espeak-ng says "turn
+  left"), the real pocketsphinx recognizer on the listener thread, and the main-thread drain
+  function, called here by hand because ``bpy.app.timers`` never fire in the bpy module (there
+  is no event loop), until the command is in the scene's command queue.
+* Typed commands through the same grammar, and the warning for text that is no command.
+* Stopping: on unregister and before a file loads, no listener thread is left and the timer is
+  gone.
+* Download Speech Model against a real HTTP server on 127.0.0.1: good, bad checksum, 404,
+  truncated; the worker-thread path; cancel on unregister.
+* No hardware: the input-device enum with PortAudio blocked, and the add-on with sounddevice,
+  vosk and pocketsphinx all unimportable (in a subprocess) still registers and takes typed
+  commands, while Start Listening fails with a clear error.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib
+import os
+import shutil
+import subprocess
+import sys
+import threading
+import time
+import wave
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from test_download import MODEL, ModelServer, make_model_zip
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def sha(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+# -- helpers ---------------------------------------------------------------------------------
+
+def mod(addon: str, name: str):
+    return importlib.import_module(f"{addon}.operators.{name}")
+
+
+def prefs_of(bpy, addon):
+    return bpy.context.preferences.addons[addon].preferences
+
+
+def queue_items(scene) -> list[tuple[dict, str]]:
+    import json
+    return [(json.loads(i.payload), i.source) for i in scene.voice_anim.commands.items]
+
+
+@pytest.fixture(scope="module")
+def wav_dir(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("voice_wavs")
+
+
+def espeak(text: str, path: Path, voice: str = "en-us", speed: int = 140) -> Path:
+    """Synthesize ``text`` with espeak-ng (22.05 kHz mono WAV) and pad it with silence."""
+    if shutil.which("espeak-ng") is None:
+        pytest.skip("espeak-ng is not installed")
+    raw = path.with_suffix(".raw.wav")
+    subprocess.run(["espeak-ng", "-v", voice, "-s", str(speed), "-w", str(raw), text], check=True)
+    with wave.open(str(raw), "rb") as w:
+        rate, pcm = w.getframerate(), np.frombuffer(w.readframes(w.getnframes()), np.int16)
+    pad = np.zeros(int(0.6 * rate), np.int16)
+    write_wav(path, np.concatenate([pad, pcm, pad, pad]), rate)
+    return path
+
+
+def write_wav(path: Path, pcm: np.ndarray, rate: int = 16000) -> Path:
+    with wave.open(str(path), "wb") as w:
+        w.setnchannels(1)
+        w.setsampwidth(2)
+        w.setframerate(rate)
+        w.writeframes(pcm.astype(np.int16).tobytes())
+    return path
+
+
+def quiet_wav(path: Path, seconds: float = 30.0) -> Path:
+    """Low noise (no speech): keeps a real-time listener busy for ``seconds``."""
+    rng = np.random.default_rng(0)
+    return write_wav(path, rng.normal(0, 30, int(seconds * 16000)))
+
+
+def drain_until(voice, predicate, timeout: float = 60.0) -> bool:
+    """Run the main-thread timer function by hand until ``predicate()`` or ``timeout``."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        voice.drain_timer()
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def new_threads(before: set) -> list[threading.Thread]:
+    return [t for t in threading.enumerate() if t not in before]
+
+
+def start_quiet_listener(bpy, addon, wav_dir):
+    settings = bpy.context.scene.voice_anim.voice
+    settings.source = 'WAV_FILE'
+    settings.wav_path = str(quiet_wav(wav_dir / "quiet.wav"))
+    settings.wav_realtime = True
+    prefs_of(bpy, addon).engine = 'POCKETSPHINX'
+    before = set(threading.enumerate())
+    assert bpy.ops.voiceanim.start_listening() == {'FINISHED'}
+    voice = mod(addon, "voice")
+    assert voice.controller.listening
+    assert bpy.app.timers.is_registered(voice.drain_timer)
+    threads = new_threads(before)
+    assert threads and all(t.is_alive() for t in threads), "the listener runs on its own thread"
+    return voice, threads
+
+
+# -- typed commands --------------------------------------------------------------------------
+
+def test_typed_command_goes_through_the_grammar_into_the_queue(blender, addon):
+    bpy = blender
+    scene = bpy.context.scene
+    settings = scene.voice_anim.voice
+    settings.typed_command = "please turn left"
+    assert bpy.ops.voiceanim.send_text_command() == {'FINISHED'}
+    assert bpy.ops.voiceanim.send_text_command(text="select character two") == {'FINISHED'}
+    assert queue_items(scene) == [({"action": "turn", "direction": "left"}, "text"),
+                                  ({"action": "select", "character": 2}, "text")]
+    assert settings.typed_command == ""  # the field is cleared after a successful send
+    assert settings.history[0].text == "select character two" and settings.history[0].accepted
+    assert settings.history[1].text == "please turn left"
+
+
+def test_typed_command_with_a_scene_object_name(blender, addon):
+    bpy = blender
+    bpy.ops.mesh.primitive_cube_add()
+    bpy.context.active_object.name = "Crate"
+    assert bpy.ops.voiceanim.send_text_command(text="go to the crate") == {'FINISHED'}
+    assert queue_items(bpy.context.scene) == [({"action": "go_to", "target": "Crate"}, "text")]
+
+
+def test_unknown_typed_text_warns_with_examples(blender, addon, capfd):
+    bpy = blender
+    scene = bpy.context.scene
+    assert bpy.ops.voiceanim.send_text_command(text="make me a sandwich") == {'CANCELLED'}
+    out = capfd.readouterr()
+    message = out.out + out.err
+    assert "Not a command" in message and "make me a sandwich" in message
+    assert "turn left" in message and "select character two" in message
+    assert queue_items(scene) == []
+    history = scene.voice_anim.voice.history
+    assert history[0].text == "make me a sandwich" and not history[0].accepted
+
+
+# -- the timer path: WAV file -> listener thread -> pocketsphinx -> drain -> scene queue --------
+
+def test_timers_do_not_fire_in_the_bpy_module(blender):
+    bpy = blender
+    calls = []
+
+    def tick():
+        calls.append(1)
+        return None
+
+    bpy.app.timers.register(tick, first_interval=0.0)
+    time.sleep(0.2)
+    fired = bool(calls)
+    if bpy.app.timers.is_registered(tick):
+        bpy.app.timers.unregister(tick)
+    assert not fired  # why the tests call drain_timer() themselves
+
+
+def test_wav_turn_left_reaches_the_command_queue_through_the_timer(blender, addon, wav_dir):
+    bpy = blender
+    scene = bpy.context.scene
+    settings = scene.voice_anim.voice
+    prefs = prefs_of(bpy, addon)
+    prefs.engine = 'POCKETSPHINX'
+    prefs.language = 'EN'
+    settings.source = 'WAV_FILE'
+    settings.wav_path = str(espeak("turn left", wav_dir / "turn_left.wav"))
+    settings.wav_realtime = False
+    before = set(threading.enumerate())
+    assert bpy.ops.voiceanim.start_listening() == {'FINISHED'}
+    voice = mod(addon, "voice")
+    assert settings.listening
+    assert bpy.app.timers.is_registered(voice.drain_timer)
+    threads = new_threads(before)
+    try:
+        assert drain_until(voice, lambda: queue_items(scene)), (
+            f"no command queued; last text {settings.last_text!r}, status {settings.status!r}")
+        assert queue_items(scene) == [({"action": "turn", "direction": "left"}, "voice")]
+        assert settings.last_text == "turn left"
+        assert 0.0 < settings.last_confidence <= 1.0
+        entry = settings.history[0]
+        assert entry.text == "turn left" and entry.accepted and entry.source == "voice"
+        # the file ends: the listener finishes and the timer stops itself
+        assert drain_until(voice, lambda: not voice.controller.listening, timeout=30)
+        assert not settings.listening
+        assert not bpy.app.timers.is_registered(voice.drain_timer)
+        for t in threads:
+            t.join(5)
+        assert not any(t.is_alive() for t in threads)
+    finally:
+        bpy.ops.voiceanim.stop_listening()
+
+
+def test_stop_listening_operator(blender, addon, wav_dir):
+    bpy = blender
+    voice, threads = start_quiet_listener(bpy, addon, wav_dir)
+    voice.drain_timer()
+    assert bpy.ops.voiceanim.stop_listening() == {'FINISHED'}
+    assert not voice.controller.listening
+    assert not bpy.context.scene.voice_anim.voice.listening
+    assert not bpy.app.timers.is_registered(voice.drain_timer)
+    assert not any(t.is_alive() for t in threads)
+
+
+def test_unregister_stops_the_listener(blender, addon, wav_dir):
+    import addon_utils
+
+    bpy = blender
+    voice, threads = start_quiet_listener(bpy, addon, wav_dir)
+    try:
+        addon_utils.disable(addon, default_set=True)
+        assert not voice.controller.listening
+        assert not bpy.app.timers.is_registered(voice.drain_timer)
+        assert voice._stop_before_load not in bpy.app.handlers.load_pre
+        assert not any(t.is_alive() for t in threads), "listener thread survived unregister"
+    finally:
+        addon_utils.enable(addon, default_set=True)
+
+
+def test_loading_a_file_stops_the_listener(blender, addon, wav_dir, tmp_path):
+    bpy = blender
+    blend = tmp_path / "empty.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend), copy=True)
+    voice, threads = start_quiet_listener(bpy, addon, wav_dir)
+    handlers = [h for h in bpy.app.handlers.load_pre if h is voice._stop_before_load]
+    assert len(handlers) == 1
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    assert not voice.controller.listening
+    assert not bpy.app.timers.is_registered(voice.drain_timer)
+    assert not any(t.is_alive() for t in threads), "listener thread survived a file load"
+    # the handler is persistent: still there for the next file
+    assert voice._stop_before_load in bpy.app.handlers.load_pre
+
+
+def test_start_without_a_vosk_model_is_a_clear_error(blender, addon):
+    bpy = blender
+    prefs = prefs_of(bpy, addon)
+    prefs.engine = 'VOSK'
+    prefs.language = 'KO'
+    prefs.model_dir = ""
+    with pytest.raises(RuntimeError, match="(?i)model") as info:
+        bpy.ops.voiceanim.start_listening()
+    settings = bpy.context.scene.voice_anim.voice
+    assert settings.status and not settings.listening
+    assert not mod(addon, "voice").controller.listening
+    print(info.value)
+
+
+def test_start_with_a_missing_wav_is_a_clear_error(blender, addon, tmp_path):
+    bpy = blender
+    settings = bpy.context.scene.voice_anim.voice
+    settings.source = 'WAV_FILE'
+    settings.wav_path = str(tmp_path / "nope.wav")
+    with pytest.raises(RuntimeError, match="nope.wav"):
+        bpy.ops.voiceanim.start_listening()
+    assert not mod(addon, "voice").controller.listening
+
+
+def test_microphone_without_a_device_is_a_clear_error(blender, addon):
+    bpy = blender
+    prefs_mod = mod(addon, "preferences")
+    prefs_mod.input_devices.refresh()
+    if prefs_mod.input_devices.reason == "":
+        pytest.skip("this machine has an audio input device")
+    settings = bpy.context.scene.voice_anim.voice
+    settings.source = 'MICROPHONE'
+    with pytest.raises(RuntimeError):
+        bpy.ops.voiceanim.start_listening()
+    assert settings.status
+    assert not mod(addon, "voice").controller.listening
+
+
+# -- preferences -----------------------------------------------------------------------------
+
+def test_input_device_enum_without_portaudio(blender, addon, monkeypatch):
+    bpy = blender
+    prefs_mod = mod(addon, "preferences")
+    monkeypatch.setitem(sys.modules, "sounddevice", None)  # as if PortAudio/sounddevice were absent
+    items = prefs_mod.input_devices.refresh()
+    assert [i[0] for i in items] == ['NONE']
+    reason = prefs_mod.input_devices.reason
+    assert reason and items[0][2] == reason
+    assert "sounddevice" in reason or "PortAudio" in reason
+    prefs = prefs_of(bpy, addon)
+    assert prefs.input_device == 'NONE'
+    problems = mod(addon, "voice").dependency_check.check(prefs)
+    assert reason in problems
+    monkeypatch.undo()
+    prefs_mod.input_devices.refresh()
+
+
+def test_input_device_enum_on_this_machine(blender, addon):
+    prefs_mod = mod(addon, "preferences")
+    items = prefs_mod.input_devices.refresh()
+    ids = [i[0] for i in items]
+    # either a real list (with the system default first) or one explanatory item
+    assert ids == ['NONE'] or ids[0] == 'DEFAULT'
+    assert (ids == ['NONE']) == bool(prefs_mod.input_devices.reason)
+
+
+def test_preferences_defaults(blender, addon):
+    prefs = prefs_of(blender, addon)
+    assert prefs.engine == 'POCKETSPHINX' and prefs.language == 'EN'
+    assert prefs.mode == 'CONTINUOUS' and prefs.push_to_talk_key
+    assert 0.0 <= prefs.confidence_threshold <= 1.0
+    url, sha256 = mod(addon, "model_download").download_source(prefs)
+    assert url.endswith("vosk-model-small-en-us-0.15.zip") and len(sha256) == 64
+
+
+# -- download --------------------------------------------------------------------------------
+
+@pytest.fixture
+def server():
+    s = ModelServer()
+    yield s
+    s.close()
+
+
+@pytest.fixture
+def models(blender, addon):
+    folder = mod(addon, "model_download").models_dir()
+    for entry in folder.iterdir():
+        shutil.rmtree(entry)
+    yield folder
+    for entry in folder.iterdir():
+        shutil.rmtree(entry)
+
+
+def test_download_operator_good_then_bad_checksum_404_truncated(blender, addon, server, models):
+    bpy = blender
+    prefs = prefs_of(bpy, addon)
+    good = make_model_zip(marker="v1")
+    prefs.model_url = server.add(f"/{MODEL}.zip", good)
+    prefs.model_sha256 = sha(good)
+    assert bpy.ops.voiceanim.download_model() == {'FINISHED'}
+    model = models / MODEL
+    assert (model / "README").read_text() == "test model v1\n"
+    assert sorted(p.name for p in models.iterdir()) == [MODEL]
+    # installed already: nothing is fetched again unless forced
+    n = len(server.requests)
+    assert bpy.ops.voiceanim.download_model() == {'FINISHED'}
+    assert len(server.requests) == n
+    # bad checksum: error, existing model kept
+    other = make_model_zip(marker="v2")
+    server.add(f"/{MODEL}.zip", other)
+    with pytest.raises(RuntimeError, match="checksum mismatch"):
+        bpy.ops.voiceanim.download_model(force=True)
+    assert (model / "README").read_text() == "test model v1\n"
+    # 404
+    prefs.model_url = server.url(f"/gone/{MODEL}.zip")
+    with pytest.raises(RuntimeError, match="HTTP 404"):
+        bpy.ops.voiceanim.download_model(force=True)
+    # truncated
+    prefs.model_url = server.add(f"/cut/{MODEL}.zip", other, truncate=len(other) // 3)
+    prefs.model_sha256 = sha(other)
+    with pytest.raises(RuntimeError, match="truncated|broke off"):
+        bpy.ops.voiceanim.download_model(force=True)
+    assert sorted(p.name for p in models.iterdir()) == [MODEL]
+    assert (model / "README").read_text() == "test model v1\n"
+    # forced and good: replaced
+    prefs.model_url = server.add(f"/{MODEL}.zip", other)
+    assert bpy.ops.voiceanim.download_model(force=True) == {'FINISHED'}
+    assert (model / "README").read_text() == "test model v2\n"
+    assert mod(addon, "model_download").downloads.message.startswith("Speech model installed")
+
+
+def test_downloaded_default_model_is_found_for_vosk(blender, addon, server, models):
+    bpy = blender
+    prefs = prefs_of(bpy, addon)
+    dl = mod(addon, "model_download")
+    voice = mod(addon, "voice")
+    prefs.engine = 'VOSK'
+    prefs.language = 'EN'
+    assert any("No vosk model" in p for p in voice.dependency_check.check(prefs))
+    name = "vosk-model-small-en-us-0.15"
+    body = make_model_zip(top=name)
+    prefs.model_url = server.add(f"/{name}.zip", body)
+    prefs.model_sha256 = sha(body)
+    assert bpy.ops.voiceanim.download_model() == {'FINISHED'}
+    assert dl.default_model_path("en") == str(models / name)
+    assert voice.engine_settings(prefs)["model_dir"] == str(models / name)
+    assert not any("No vosk model" in p for p in voice.dependency_check.check(prefs))
+
+
+def test_download_in_a_worker_thread_with_the_timer(blender, addon, server, models):
+    bpy = blender
+    dl = mod(addon, "model_download")
+    body = make_model_zip(marker="w")
+    url = server.add(f"/{MODEL}.zip", body, delay=0.01)
+    job = dl.downloads.start(url, sha(body), models)
+    assert bpy.app.timers.is_registered(dl.poll_timer)
+    seen = []
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        seen.append(job.describe())
+        if dl.poll_timer() is None:
+            break
+        time.sleep(0.02)
+    assert not dl.downloads.running and not job.thread.is_alive()
+    assert not dl.downloads.failed, dl.downloads.message
+    assert (models / MODEL / "README").read_text() == "test model w\n"
+    assert any(s.startswith("Downloading") for s in seen)
+    bpy.app.timers.unregister(dl.poll_timer)  # a real event loop drops it when it returns None
+
+
+def test_unregister_cancels_a_running_download(blender, addon, server, models):
+    import addon_utils
+
+    bpy = blender
+    dl = mod(addon, "model_download")
+    body = make_model_zip(marker="slow") + b""
+    url = server.add(f"/{MODEL}.zip", body, delay=0.05)
+    job = dl.downloads.start(url, sha(body), models)
+    time.sleep(0.2)
+    assert job.thread.is_alive()
+    try:
+        addon_utils.disable(addon, default_set=True)
+        assert not job.thread.is_alive()
+        assert not bpy.app.timers.is_registered(dl.poll_timer)
+        assert list(models.iterdir()) == []  # cancelled: nothing installed, no temp folder
+    finally:
+        addon_utils.enable(addon, default_set=True)
+
+
+def test_download_operator_rejects_a_second_concurrent_download(blender, addon, server, models):
+    bpy = blender
+    dl = mod(addon, "model_download")
+    body = make_model_zip()
+    url = server.add(f"/{MODEL}.zip", body, delay=0.05)
+    dl.downloads.start(url, sha(body), models)
+    try:
+        assert bpy.ops.voiceanim.download_model(force=True) == {'CANCELLED'}
+    finally:
+        dl.downloads.cancel()
+        if bpy.app.timers.is_registered(dl.poll_timer):
+            bpy.app.timers.unregister(dl.poll_timer)
+
+
+# -- without optional dependencies -----------------------------------------------------------
+
+_NO_DEPS_SCRIPT = r"""
+import sys
+BLOCK = {block!r}
+for name in BLOCK:
+    sys.modules[name] = None
+import bpy, addon_utils
+def _raise(exc):
+    raise exc
+addon_utils.enable({addon!r}, default_set=True, handle_error=_raise)
+assert {addon!r} in bpy.context.preferences.addons
+loaded = [m for m in ("vosk", "sounddevice", "pocketsphinx") if sys.modules.get(m) is not None]
+print("LOADED", loaded)
+scene = bpy.context.scene
+assert bpy.ops.voiceanim.send_text_command(text="walk") == {{'FINISHED'}}
+assert scene.voice_anim.commands.items[0].payload == '{{"action": "walk"}}'
+if BLOCK:
+    voice = sys.modules[{addon!r} + ".operators.voice"]
+    prefs = bpy.context.preferences.addons[{addon!r}].preferences
+    print("PROBLEMS", voice.dependency_check.check(prefs))
+    try:
+        bpy.ops.voiceanim.start_listening()
+    except RuntimeError as err:
+        print("START_ERROR", err)
+    else:
+        raise SystemExit("start_listening should fail without pocketsphinx")
+    assert not voice.controller.listening
+addon_utils.disable({addon!r}, default_set=True)
+print("OK")
+"""
+
+
+def _run_blender_script(addon, block) -> str:
+    code = _NO_DEPS_SCRIPT.format(addon=addon, block=list(block))
+    env = dict(os.environ)  # carries BLENDER_USER_RESOURCES: the profile the add-on is in
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=env, cwd=str(ROOT), timeout=300)
+    assert proc.returncode == 0 and "OK" in proc.stdout, proc.stdout + proc.stderr
+    return proc.stdout
+
+
+def test_registration_imports_no_optional_dependency(addon):
+    out = _run_blender_script(addon, ())
+    assert "LOADED []" in out
+
+
+def test_addon_works_without_sounddevice_vosk_pocketsphinx(addon):
+    out = _run_blender_script(addon, ("sounddevice", "vosk", "pocketsphinx"))
+    problems = next(line for line in out.splitlines() if line.startswith("PROBLEMS"))
+    assert "pocketsphinx is not installed" in problems
+    assert "sounddevice" in problems or "PortAudio" in problems
+    error = next(line for line in out.splitlines() if line.startswith("START_ERROR"))
+    assert "pocketsphinx" in error

@@ -1,28 +1,708 @@
-"""Grid and exact incremental distance field (signatures; implementation follows)."""
+"""Navigation grid and an exact, incremental distance field (the public scripting API).
+
+``Grid`` holds, per grid point, a free/blocked flag, a ground height and an extra cost.
+``DistanceField`` holds, per grid point, the shortest-path distance to the nearest goal on the
+8-connected grid, the distance-propagating system of Willms & Yang (2006) made exact and
+incremental::
+
+    from voice_anim.planner import Grid, DistanceField
+    grid = Grid(64, 64, cell_size=0.25)
+    field = DistanceField(grid, [(60, 60)])
+    grid.block_footprint(center=(8.0, 8.0), size=(2.0, 1.0), angle=0.3)
+    field.update()                      # incremental: only the changed region is recomputed
+    field.distance((3, 4)); field.path((3, 4)); field.next_cell((3, 4))
+
+Costs (in cell units; multiply by ``cell_size`` for metres): a straight step costs 1, a
+diagonal step sqrt(2), each multiplied by ``1 + (extra[a] + extra[b]) / 2`` (the mean extra
+cost of its two end cells, so the graph stays undirected). A diagonal step needs both side
+cells free unless ``corner_cutting`` is on (the GPPC rule). With ``max_step`` (metres) or
+``max_slope`` (rise over run) an edge whose height difference exceeds the limit is
+untraversable.
+
+How it is computed. The relaxation ``d_i = min_j (c_ij + d_j)`` is done with whole-line sweeps:
+along every row, column and both diagonals of a window, a segmented prefix minimum
+(``np.minimum.accumulate`` of ``d - P`` with ``P`` the running edge cost) propagates a value
+along a straight run in one numpy call, forwards and backwards; sweeps repeat until nothing
+improves (a Bellman-Ford fixed point, hence exact). Updates are incremental in the spirit of
+dynamic brushfire / D* Lite (Kalra, Ferguson & Stentz 2006; Lau, Sprunk & Burgard 2010):
+
+* raise wave: cells whose shortest-path-tree parent edge got dearer (a new obstacle, a removed
+  goal, a steeper edge) and all their tree descendants are invalidated (set to inf). The
+  descendants are found by pointer jumping, restricted to the cells that an octile lower bound
+  says could lie behind the change;
+* lower wave: sweeps run only over the bounding window of the invalidated and changed cells,
+  and the window grows only while values on its border still improve.
+
+``field.stats`` counts what an update touched, so tests can assert it was not a full
+recompute. Only numpy is used (no compiled dependencies).
+"""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import Iterable
 
 import numpy as np
 
 from .errors import PlannerError
 
-__all__ = ["Grid", "DistanceField", "FieldStats"]
+__all__ = ["Grid", "DistanceField", "FieldStats", "octile"]
+
+SQRT2 = math.sqrt(2.0)
+# The four undirected edge orientations (dx, dy); an edge is stored at its first cell.
+ORIENTATIONS = ((1, 0), (0, 1), (1, 1), (1, -1))
+# The eight step directions, straight first (ties in the parent choice prefer straight steps).
+DIRECTIONS = ((1, 0), (0, 1), (-1, 0), (0, -1), (1, 1), (1, -1), (-1, -1), (-1, 1))
+_DIR_EDGE = (  # direction -> (orientation, stored at neighbour?)
+    (0, False), (1, False), (0, True), (1, True), (2, False), (3, False), (2, True), (3, True))
+_FWD = tuple(DIRECTIONS.index(o) for o in ORIENTATIONS)  # orientation -> its direction
+_BWD = tuple(DIRECTIONS.index((-o[0], -o[1])) for o in ORIENTATIONS)  # and the reverse
+_TOL = 1e-9
+
+
+def octile(dx, dy):
+    """Octile distance (1 straight, sqrt 2 diagonal) for offsets ``dx``, ``dy`` (arrays ok)."""
+    ax, ay = np.abs(dx), np.abs(dy)
+    return np.maximum(ax, ay) + (SQRT2 - 1.0) * np.minimum(ax, ay)
 
 
 class Grid:
-    """Free mask, heights and extra cost per grid point. Cell (x, y) is ``mask[y, x]``."""
+    """Free mask, ground heights and extra cost per grid point.
+
+    ``Grid(width, height, cell_size=1.0, origin=(0.0, 0.0))``: grid point (x, y) sits at world
+    ``origin + (x, y) * cell_size`` (Blender X, Y, metres). Rows are y and columns are x, so the
+    point (x, y) is ``free[y, x]``. A new grid is all free, with height 0 and extra cost 0.
+
+    Attributes (numpy arrays of shape (height, width), edit freely; fields notice on update()):
+
+    * ``free``: bool, True = walkable.
+    * ``heights``: float, ground height in metres.
+    * ``cost``: float >= 0, extra cost of stepping on the cell (see the module docstring).
+    """
 
     def __init__(self, width: int, height: int, cell_size: float = 1.0,
                  origin: tuple[float, float] = (0.0, 0.0)):
-        raise NotImplementedError
+        width, height = int(width), int(height)
+        if width < 1 or height < 1:
+            raise PlannerError(f"Grid size {width}x{height} is empty: width and height must be "
+                               "at least 1 (check the grid extent and cell size settings)")
+        if not cell_size > 0:
+            raise PlannerError(f"Grid cell_size {cell_size} must be positive")
+        self.width = width
+        self.height = height
+        self.cell_size = float(cell_size)
+        self.origin = (float(origin[0]), float(origin[1]))
+        self.free = np.ones((height, width), dtype=bool)
+        self.heights = np.zeros((height, width), dtype=np.float64)
+        self.cost = np.zeros((height, width), dtype=np.float64)
+
+    # -- editing -----------------------------------------------------------------------------
+    def set_free(self, mask, x0: int = 0, y0: int = 0) -> None:
+        """Write the boolean sub-rectangle ``mask`` (True = free, shape (rows, cols)) with its
+        first column at ``x0`` and first row at ``y0``; parts outside the grid are clipped."""
+        mask = np.asarray(mask, dtype=bool)
+        if mask.ndim != 2:
+            raise PlannerError(f"set_free: mask must be 2-D (rows, cols), got shape {mask.shape}")
+        h, w = mask.shape
+        gx0, gy0 = max(0, x0), max(0, y0)
+        gx1, gy1 = min(self.width, x0 + w), min(self.height, y0 + h)
+        if gx1 <= gx0 or gy1 <= gy0:
+            return
+        self.free[gy0:gy1, gx0:gx1] = mask[gy0 - y0:gy1 - y0, gx0 - x0:gx1 - x0]
+
+    def footprint_cells(self, center, size, angle: float = 0.0, margin: float = 0.0) -> np.ndarray:
+        """Grid points inside a rotated box (world units), grown by ``margin`` metres with
+        rounded corners. Returns an (n, 2) int array of (x, y) cells, clipped to the grid."""
+        cx, cy = float(center[0]), float(center[1])
+        hx, hy = 0.5 * abs(float(size[0])), 0.5 * abs(float(size[1]))
+        c, s = math.cos(angle), math.sin(angle)
+        reach = math.hypot(hx, hy) + margin
+        cs, (ox, oy) = self.cell_size, self.origin
+        x0 = max(0, int(math.floor((cx - reach - ox) / cs)))
+        x1 = min(self.width - 1, int(math.ceil((cx + reach - ox) / cs)))
+        y0 = max(0, int(math.floor((cy - reach - oy) / cs)))
+        y1 = min(self.height - 1, int(math.ceil((cy + reach - oy) / cs)))
+        if x1 < x0 or y1 < y0:
+            return np.zeros((0, 2), dtype=np.int64)
+        xs = np.arange(x0, x1 + 1)
+        ys = np.arange(y0, y1 + 1)
+        gx, gy = np.meshgrid(xs, ys)
+        px = ox + gx * cs - cx
+        py = oy + gy * cs - cy
+        # box frame coordinates; the tiny epsilon keeps points exactly on an edge "inside"
+        u = np.abs(c * px + s * py) - hx
+        v = np.abs(-s * px + c * py) - hy
+        eps = 1e-9 * max(1.0, cs)
+        if margin > 0:
+            outside = np.hypot(np.maximum(u, 0.0), np.maximum(v, 0.0))
+            inside = outside <= margin + eps
+        else:
+            inside = (u <= eps) & (v <= eps)
+        return np.stack([gx[inside], gy[inside]], axis=1).astype(np.int64)
+
+    def block_footprint(self, center, size, angle: float = 0.0) -> np.ndarray:
+        """Block exactly the grid points inside the rotated box (``center``, ``size`` in world
+        units, ``angle`` in radians). Returns the (n, 2) array of (x, y) cells it covers (a box
+        between grid points covers none; a box larger than the grid covers the whole grid)."""
+        cells = self.footprint_cells(center, size, angle)
+        self.free[cells[:, 1], cells[:, 0]] = False
+        return cells
+
+    def clearance(self, radius: float) -> np.ndarray:
+        """The safety border L: free cells within ``radius`` (world units) of a blocked cell,
+        as an (height, width) bool mask."""
+        r = int(math.floor(radius / self.cell_size + 1e-9))
+        blocked = ~self.free
+        out = np.zeros_like(blocked)
+        if r <= 0 or not blocked.any():
+            return out
+        H, W = blocked.shape
+        for dy in range(-r, r + 1):
+            for dx in range(-r, r + 1):
+                if dx * dx + dy * dy > (radius / self.cell_size) ** 2 + 1e-9:
+                    continue
+                # out[y, x] |= blocked[y + dy, x + dx]
+                ys, ye = max(0, -dy), min(H, H - dy)
+                xs, xe = max(0, -dx), min(W, W - dx)
+                if ys < ye and xs < xe:
+                    out[ys:ye, xs:xe] |= blocked[ys + dy:ye + dy, xs + dx:xe + dx]
+        return out & self.free
+
+    # -- coordinates -------------------------------------------------------------------------
+    def world_to_cell(self, xy) -> tuple[int, int]:
+        """Nearest grid point (x, y) of a world point; may lie outside the grid."""
+        return (int(round((float(xy[0]) - self.origin[0]) / self.cell_size)),
+                int(round((float(xy[1]) - self.origin[1]) / self.cell_size)))
+
+    def world_to_cells(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Vectorized :meth:`world_to_cell` for an (n, 2) array, clipped into the grid."""
+        xy = np.asarray(xy, dtype=np.float64)
+        cx = np.rint((xy[..., 0] - self.origin[0]) / self.cell_size).astype(np.int64)
+        cy = np.rint((xy[..., 1] - self.origin[1]) / self.cell_size).astype(np.int64)
+        return np.clip(cx, 0, self.width - 1), np.clip(cy, 0, self.height - 1)
+
+    def cell_to_world(self, cell) -> tuple[float, float]:
+        """World position of grid point (x, y)."""
+        return (self.origin[0] + cell[0] * self.cell_size,
+                self.origin[1] + cell[1] * self.cell_size)
+
+    def in_bounds(self, cell) -> bool:
+        return 0 <= cell[0] < self.width and 0 <= cell[1] < self.height
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """(xmin, ymin, xmax, ymax) of the grid points in world units."""
+        ox, oy = self.origin
+        return (ox, oy, ox + (self.width - 1) * self.cell_size,
+                oy + (self.height - 1) * self.cell_size)
+
+    def height_at(self, xy: np.ndarray) -> np.ndarray:
+        """Bilinear ground height at world points (n, 2) (clamped to the grid)."""
+        xy = np.atleast_2d(np.asarray(xy, dtype=np.float64))
+        fx = np.clip((xy[:, 0] - self.origin[0]) / self.cell_size, 0, self.width - 1)
+        fy = np.clip((xy[:, 1] - self.origin[1]) / self.cell_size, 0, self.height - 1)
+        x0 = np.minimum(np.floor(fx).astype(np.int64), max(self.width - 2, 0))
+        y0 = np.minimum(np.floor(fy).astype(np.int64), max(self.height - 2, 0))
+        x1 = np.minimum(x0 + 1, self.width - 1)
+        y1 = np.minimum(y0 + 1, self.height - 1)
+        tx, ty = fx - x0, fy - y0
+        h = self.heights
+        return ((h[y0, x0] * (1 - tx) + h[y0, x1] * tx) * (1 - ty)
+                + (h[y1, x0] * (1 - tx) + h[y1, x1] * tx) * ty)
 
 
+@dataclass
 class FieldStats:
-    pass
+    """What the last :meth:`DistanceField.update` did (``total_*`` accumulate)."""
+
+    full: bool = False  # the last update was a full recompute
+    touched: int = 0  # cells inside the swept windows of the last update
+    invalidated: int = 0  # cells the raise wave reset
+    changed: int = 0  # cells whose distance changed
+    sweeps: int = 0  # sweep iterations of the last update
+    expansions: int = 0  # window growths of the last update
+    updates: int = 0
+    full_recomputes: int = 0
+    total_touched: int = 0
+
+
+def _as_cells(goals) -> np.ndarray:
+    arr = np.asarray(goals if goals is not None else [], dtype=np.float64)
+    if arr.size == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    if arr.ndim == 1:
+        arr = arr.reshape(1, -1)
+    if arr.shape[-1] != 2:
+        raise PlannerError(f"goals must be (x, y) cells, got an array of shape {arr.shape}")
+    return np.rint(arr).astype(np.int64)
 
 
 class DistanceField:
+    """Exact shortest-path distance from every grid point to the nearest goal.
+
+    ``DistanceField(grid, goals, diagonal=True, corner_cutting=False, max_step=None,
+    max_slope=None)``: ``goals`` is one (x, y) cell or a list of them; goals on blocked cells
+    are ignored (a field with no usable goal is all ``inf``). ``max_step`` is in metres,
+    ``max_slope`` is rise over run. Edit the grid, then call :meth:`update`.
+    """
+
     def __init__(self, grid: Grid, goals, diagonal: bool = True, corner_cutting: bool = False,
                  max_step: float | None = None, max_slope: float | None = None):
-        raise NotImplementedError
+        self.grid = grid
+        self.diagonal = bool(diagonal)
+        self.corner_cutting = bool(corner_cutting)
+        self.max_step = max_step
+        self.max_slope = max_slope
+        self.stats = FieldStats()
+        H, W = grid.height, grid.width
+        self._shape = (H, W)
+        # padded state: one blocked ring around the grid removes all bounds checks
+        self._free = np.zeros((H + 2, W + 2), dtype=bool)
+        self._h = np.zeros((H + 2, W + 2))
+        self._e = np.zeros((H + 2, W + 2))
+        self._d = np.full((H + 2, W + 2), np.inf)
+        self._parent = np.full((H + 2, W + 2), -1, dtype=np.int8)
+        self._cost = [np.full((H + 2, W + 2), np.inf) for _ in ORIENTATIONS]
+        self._goal_mask = np.zeros((H + 2, W + 2), dtype=bool)  # requested goals
+        self._skew_cache: dict = {}
+        self._goals = self._check_goals(goals)
+        self._full_recompute()
+
+    # -- public queries ----------------------------------------------------------------------
+    @property
+    def distances(self) -> np.ndarray:
+        """(height, width) view of the distances (cell units, inf = unreachable)."""
+        return self._d[1:-1, 1:-1]
+
+    @property
+    def goals(self) -> np.ndarray:
+        """(n, 2) array of the requested goal cells."""
+        return self._goals.copy()
+
+    def distance(self, cell) -> float:
+        """Distance from cell (x, y) to the nearest goal in cell units (``math.inf`` if
+        unreachable or blocked). Multiply by ``grid.cell_size`` for metres."""
+        x, y = self._check_cell(cell)
+        return float(self._d[y + 1, x + 1])
+
+    def next_cell(self, cell) -> tuple[int, int] | None:
+        """The next cell on a shortest path from ``cell``; None at a goal or if unreachable."""
+        x, y = self._check_cell(cell)
+        k = int(self._parent[y + 1, x + 1])
+        if k < 0:
+            return None
+        dx, dy = DIRECTIONS[k]
+        return (x + dx, y + dy)
+
+    def path(self, cell) -> list[tuple[int, int]]:
+        """8-connected list of cells from ``cell`` to the nearest goal (both included); empty
+        when the cell is unreachable. Its length equals :meth:`distance` exactly."""
+        x, y = self._check_cell(cell)
+        if not math.isfinite(self._d[y + 1, x + 1]):
+            return []
+        out = [(x, y)]
+        limit = self._shape[0] * self._shape[1]
+        parent = self._parent
+        while len(out) <= limit:
+            k = int(parent[y + 1, x + 1])
+            if k < 0:
+                break
+            dx, dy = DIRECTIONS[k]
+            x, y = x + dx, y + dy
+            out.append((x, y))
+        return out
+
+    def next_cells(self, xs: np.ndarray, ys: np.ndarray, steps: int = 1):
+        """Vectorized: follow the parent pointers ``steps`` times from cells (xs, ys)."""
+        xs = np.asarray(xs, dtype=np.int64).copy()
+        ys = np.asarray(ys, dtype=np.int64).copy()
+        dtab = np.array(DIRECTIONS + ((0, 0),), dtype=np.int64)
+        for _ in range(steps):
+            k = self._parent[ys + 1, xs + 1].astype(np.int64)
+            step = dtab[k]  # k == -1 picks the (0, 0) row
+            xs += step[:, 0]
+            ys += step[:, 1]
+        return xs, ys
+
+    # -- changes -----------------------------------------------------------------------------
+    def set_goals(self, goals) -> None:
+        """Replace the goal cells (they may move); call :meth:`update` afterwards (it is also
+        called implicitly by the next query-free update)."""
+        self._goals = self._check_goals(goals)
+
+    def recompute(self) -> None:
+        """Full recompute from scratch (the reference the incremental update must match)."""
+        self._full_recompute()
+
+    def update(self) -> FieldStats:
+        """Bring the field up to date after grid or goal changes, incrementally."""
+        g = self.grid
+        H, W = self._shape
+        if (g.height, g.width) != self._shape:
+            raise PlannerError("the grid was resized; build a new DistanceField")
+        inner = (slice(1, -1), slice(1, -1))
+        changed = (self._free[inner] != g.free)
+        changed |= self._h[inner] != g.heights
+        changed |= self._e[inner] != g.cost
+        new_goal_mask = np.zeros_like(self._goal_mask)
+        if len(self._goals):
+            new_goal_mask[self._goals[:, 1] + 1, self._goals[:, 0] + 1] = True
+        goal_diff = new_goal_mask != self._goal_mask
+        ys, xs = np.nonzero(changed)
+        gys, gxs = np.nonzero(goal_diff[1:-1, 1:-1])
+        st = self.stats
+        st.full = False
+        st.touched = st.invalidated = st.changed = st.sweeps = st.expansions = 0
+        st.updates += 1
+        if len(ys) == 0 and len(gys) == 0:
+            return st
+        if len(ys) > 0.25 * H * W:
+            self._full_recompute()
+            return st
+        d = self._d
+        d_before = d.copy()
+        old_eff = self._goal_mask & self._free
+        seeds = []
+        cells_y = [gys + 1]
+        cells_x = [gxs + 1]
+        if len(ys):
+            ys = ys + 1
+            xs = xs + 1
+            self._free[ys, xs] = g.free[ys - 1, xs - 1]
+            self._h[ys, xs] = g.heights[ys - 1, xs - 1]
+            self._e[ys, xs] = g.cost[ys - 1, xs - 1]
+            ry0, ry1 = max(ys.min() - 2, 0), min(ys.max() + 3, H + 2)
+            rx0, rx1 = max(xs.min() - 2, 0), min(xs.max() + 3, W + 2)
+            old = [c[ry0:ry1, rx0:rx1].copy() for c in self._cost]
+            self._edge_costs(ry0, ry1, rx0, rx1)
+            for o, (dx, dy) in enumerate(ORIENTATIONS):
+                inc = self._cost[o][ry0:ry1, rx0:rx1] > old[o]
+                iy, ix = np.nonzero(inc)
+                if len(iy) == 0:
+                    continue
+                iy = iy + ry0
+                ix = ix + rx0
+                # the edge's first cell relies on it if its parent step runs along the edge;
+                # the second cell if its parent step runs back along it
+                par = self._parent
+                a = par[iy, ix] == _FWD[o]
+                seeds.append(np.stack([iy[a], ix[a]], 1))
+                jy, jx = iy + dy, ix + dx
+                b = par[jy, jx] == _BWD[o]
+                seeds.append(np.stack([jy[b], jx[b]], 1))
+            cells_y.append(np.array([ry0, ry1 - 1]))
+            cells_x.append(np.array([rx0, rx1 - 1]))
+            # newly blocked cells always lose their value
+            nb = ~self._free[ys, xs]
+            seeds.append(np.stack([ys[nb], xs[nb]], 1))
+        # removed (or newly blocked) goals lose their zero
+        removed = old_eff & ~(new_goal_mask & self._free)
+        if removed.any():
+            seeds.append(np.argwhere(removed))
+        # the goal set used from now on
+        self._goal_mask = new_goal_mask
+        invalid = self._descendants(np.concatenate(seeds) if seeds else np.zeros((0, 2), int))
+        st.invalidated = len(invalid)
+        if len(invalid):
+            d[invalid[:, 0], invalid[:, 1]] = np.inf
+            self._parent[invalid[:, 0], invalid[:, 1]] = -1
+            cells_y.append(invalid[:, 0])
+            cells_x.append(invalid[:, 1])
+        eff = self._goal_mask & self._free
+        ny, nx = np.nonzero(eff & (d != 0))
+        d[eff] = 0.0
+        if len(ny):
+            cells_y.append(ny)
+            cells_x.append(nx)
+        allys = np.concatenate(cells_y)
+        allxs = np.concatenate(cells_x)
+        if len(allys) == 0:
+            return st
+        win = [max(int(allys.min()) - 2, 0), min(int(allys.max()) + 3, H + 2),
+               max(int(allxs.min()) - 2, 0), min(int(allxs.max()) + 3, W + 2)]
+        self._relax_window(win, d_before)
+        st.total_touched += st.touched
+        y0, y1, x0, x1 = win
+        st.changed = int(np.count_nonzero(
+            ~np.isclose(d[y0:y1, x0:x1], d_before[y0:y1, x0:x1], rtol=0, atol=1e-9)
+            & ~(np.isinf(d[y0:y1, x0:x1]) & np.isinf(d_before[y0:y1, x0:x1]))))
+        return st
+
+    # -- internals ---------------------------------------------------------------------------
+    def _check_goals(self, goals) -> np.ndarray:
+        cells = _as_cells(goals)
+        H, W = self._shape
+        bad = (cells[:, 0] < 0) | (cells[:, 0] >= W) | (cells[:, 1] < 0) | (cells[:, 1] >= H)
+        if bad.any():
+            x, y = cells[np.argmax(bad)]
+            raise PlannerError(f"goal cell ({x}, {y}) is outside the {W}x{H} grid; snap it "
+                               "into the grid first (Grid.world_to_cell, then clip)")
+        return cells
+
+    def _check_cell(self, cell) -> tuple[int, int]:
+        x, y = int(cell[0]), int(cell[1])
+        H, W = self._shape
+        if not (0 <= x < W and 0 <= y < H):
+            raise PlannerError(f"cell ({x}, {y}) is outside the {W}x{H} grid")
+        return x, y
+
+    def _full_recompute(self) -> None:
+        g = self.grid
+        H, W = self._shape
+        inner = (slice(1, -1), slice(1, -1))
+        self._free[inner] = g.free
+        self._h[1:-1, 1:-1] = g.heights
+        self._h[0, :], self._h[-1, :] = self._h[1, :], self._h[-2, :]
+        self._h[:, 0], self._h[:, -1] = self._h[:, 1], self._h[:, -2]
+        self._e[inner] = g.cost
+        self._edge_costs(0, H + 2, 0, W + 2)
+        self._goal_mask[:] = False
+        if len(self._goals):
+            self._goal_mask[self._goals[:, 1] + 1, self._goals[:, 0] + 1] = True
+        self._d[:] = np.inf
+        self._d[self._goal_mask & self._free] = 0.0
+        st = self.stats
+        st.touched = st.invalidated = st.changed = st.sweeps = st.expansions = 0
+        self._relax_window([0, H + 2, 0, W + 2], None)
+        st.full = True
+        st.full_recomputes += 1
+        st.total_touched += st.touched
+        st.changed = int(np.isfinite(self._d).sum())
+
+    def _edge_costs(self, y0: int, y1: int, x0: int, x1: int) -> None:
+        """Recompute the stored edge costs of cells [y0:y1, x0:x1] (padded coordinates)."""
+        Hp, Wp = self._free.shape
+        cs = self.grid.cell_size
+        free, h, e = self._free, self._h, self._e
+        for o, (dx, dy) in enumerate(ORIENTATIONS):
+            # the second cell must exist; the padded ring stays inf
+            ya, yb = max(y0, max(0, -dy)), min(y1, Hp - max(0, dy))
+            xa, xb = max(x0, 0), min(x1, Wp - dx)
+            out = self._cost[o]
+            if ya >= yb or xa >= xb:
+                continue
+            p = (slice(ya, yb), slice(xa, xb))
+            q = (slice(ya + dy, yb + dy), slice(xa + dx, xb + dx))
+            ok = free[p] & free[q]
+            length = 1.0
+            if dx and dy:
+                length = SQRT2
+                if not self.diagonal:
+                    ok[:] = False
+                elif not self.corner_cutting:
+                    ok &= free[ya:yb, xa + dx:xb + dx] & free[ya + dy:yb + dy, xa:xb]
+            if self.max_step is not None or self.max_slope is not None:
+                dh = np.abs(h[q] - h[p])
+                if self.max_step is not None:
+                    ok &= dh <= self.max_step + 1e-12
+                if self.max_slope is not None:
+                    ok &= dh <= self.max_slope * length * cs + 1e-12
+            c = length * (1.0 + 0.5 * (e[p] + e[q]))
+            out[p] = np.where(ok, c, np.inf)
+
+    def _descendants(self, seeds: np.ndarray) -> np.ndarray:
+        """Seeds plus every cell whose shortest-path-tree chain passes through a seed."""
+        if len(seeds) == 0:
+            return seeds
+        d = self._d
+        sd = d[seeds[:, 0], seeds[:, 1]]
+        fin = np.isfinite(sd)
+        seeds = seeds[fin]
+        if len(seeds) == 0:
+            return seeds
+        dmin = float(sd[fin].min())
+        sy0, sy1 = int(seeds[:, 0].min()), int(seeds[:, 0].max())
+        sx0, sx1 = int(seeds[:, 1].min()), int(seeds[:, 1].max())
+        # octile lower bound: a descendant p of seed s has d[p] >= d[s] + octile(p - s)
+        Hp, Wp = d.shape
+        yy = np.arange(Hp)
+        xx = np.arange(Wp)
+        ddy = np.maximum(np.maximum(sy0 - yy, yy - sy1), 0)
+        ddx = np.maximum(np.maximum(sx0 - xx, xx - sx1), 0)
+        lb = dmin + octile(ddx[None, :], ddy[:, None]) - 1e-7
+        cand = (d >= lb) & np.isfinite(d)
+        cy, cx = np.nonzero(cand)
+        n = len(cy)
+        # compressed pointer jumping among the candidates
+        index = np.full(d.shape, -1, dtype=np.int64)
+        index[cy, cx] = np.arange(n)
+        dtab = np.array(DIRECTIONS + ((0, 0),), dtype=np.int64)
+        k = self._parent[cy, cx].astype(np.int64)
+        step = dtab[k]
+        par = index[cy + step[:, 1], cx + step[:, 0]]
+        own = np.arange(n)
+        jump = np.where(par < 0, own, par)
+        mark = np.zeros(n, dtype=bool)
+        mark[index[seeds[:, 0], seeds[:, 1]]] = True
+        for _ in range(64):
+            mark |= mark[jump]
+            nxt = jump[jump]
+            if np.array_equal(nxt, jump):
+                break
+            jump = nxt
+        return np.stack([cy[mark], cx[mark]], 1)
+
+    def _skew(self, h: int, w: int, anti: bool):
+        key = (h, w, anti)
+        got = self._skew_cache.get(key)
+        if got is None:
+            i = np.arange(h)[:, None]
+            j = np.arange(w)[None, :]
+            col = (i + j) if anti else (j - i + h - 1)
+            flat = (i * (w + h - 1) + col).ravel()
+            got = flat
+            if len(self._skew_cache) > 64:
+                self._skew_cache.clear()
+            self._skew_cache[key] = got
+        return got
+
+    def _relax_window(self, win: list[int], d_before) -> None:
+        """Sweep the window to a fixed point; grow it while its border still improves."""
+        d = self._d
+        Hp, Wp = d.shape
+        st = self.stats
+        while True:
+            y0, y1, x0, x1 = win
+            self._sweep_to_fixpoint(y0, y1, x0, x1)
+            st.touched += (y1 - y0) * (x1 - x0)
+            self._parents(max(y0 - 1, 0), min(y1 + 1, Hp), max(x0 - 1, 0), min(x1 + 1, Wp))
+            if d_before is None:
+                return
+            grow = max(8, (y1 - y0) // 2, (x1 - x0) // 2)
+            new = list(win)
+            tol = _TOL * (1.0 + np.where(np.isfinite(d_before[y0:y1, x0:x1]),
+                                         d_before[y0:y1, x0:x1], 0.0))
+            imp = d[y0:y1, x0:x1] < d_before[y0:y1, x0:x1] - tol
+            if y0 > 0 and imp[0].any():
+                new[0] = max(0, y0 - grow)
+            if y1 < Hp and imp[-1].any():
+                new[1] = min(Hp, y1 + grow)
+            if x0 > 0 and imp[:, 0].any():
+                new[2] = max(0, x0 - grow)
+            if x1 < Wp and imp[:, -1].any():
+                new[3] = min(Wp, x1 + grow)
+            if new == win:
+                return
+            st.expansions += 1
+            win[:] = new
+
+    def _sweep_to_fixpoint(self, y0: int, y1: int, x0: int, x1: int) -> None:
+        d = self._d
+        D = d[y0:y1, x0:x1]
+        h, w = D.shape
+        st = self.stats
+        c0 = self._cost[0][y0:y1, x0:x1 - 1]
+        c1 = self._cost[1][y0:y1 - 1, x0:x1]
+        c2 = self._cost[2][y0:y1, x0:x1].copy()
+        c2[:, -1] = np.inf
+        c2[-1, :] = np.inf
+        c3 = self._cost[3][y0:y1, x0:x1].copy()
+        c3[:, -1] = np.inf
+        c3[0, :] = np.inf
+        skew_d = self._skew(h, w, False)
+        skew_a = self._skew(h, w, True)
+        nc = w + h - 1
+        C2 = np.full(h * nc, np.inf)
+        C2[skew_d] = c2.ravel()
+        C2 = C2.reshape(h, nc)[:-1]
+        C3 = np.full(h * nc, np.inf)
+        C3[skew_a] = c3.ravel()
+        C3 = C3.reshape(h, nc)[1:]
+        rows = _LineCosts(c0.T)  # lines along x: axis 0 of the transposed view
+        cols = _LineCosts(c1)
+        diag = _LineCosts(C2) if self.diagonal else None
+        anti = _LineCosts(C3) if self.diagonal else None
+        buf = np.empty(h * nc)
+        for _ in range(10 * (h + w) + 10):
+            st.sweeps += 1
+            improved = False
+            improved |= rows.relax(D.T)
+            improved |= cols.relax(D)
+            if diag is not None:
+                buf.fill(np.inf)
+                buf[skew_d] = D.ravel()
+                B = buf.reshape(h, nc)
+                if diag.relax(B):
+                    improved = True
+                    D[...] = buf[skew_d].reshape(h, w)
+                buf.fill(np.inf)
+                buf[skew_a] = D.ravel()
+                B = buf.reshape(h, nc)
+                if anti.relax(B):
+                    improved = True
+                    D[...] = buf[skew_a].reshape(h, w)
+            if not improved:
+                break
+
+    def _parents(self, y0: int, y1: int, x0: int, x1: int) -> None:
+        """Parent direction (argmin neighbour) of every cell in the window."""
+        d = self._d
+        Hp, Wp = d.shape
+        # keep one cell away from the padded border so all neighbours exist
+        y0, y1, x0, x1 = max(y0, 1), min(y1, Hp - 1), max(x0, 1), min(x1, Wp - 1)
+        if y0 >= y1 or x0 >= x1:
+            return
+        best = np.full((y1 - y0, x1 - x0), np.inf)
+        arg = np.full((y1 - y0, x1 - x0), -1, dtype=np.int8)
+        for k, (dx, dy) in enumerate(DIRECTIONS):
+            o, at_nb = _DIR_EDGE[k]
+            if at_nb:
+                c = self._cost[o][y0 + dy:y1 + dy, x0 + dx:x1 + dx]
+            else:
+                c = self._cost[o][y0:y1, x0:x1]
+            cand = d[y0 + dy:y1 + dy, x0 + dx:x1 + dx] + c
+            better = cand < best - 1e-12
+            best = np.where(better, cand, best)
+            arg = np.where(better, np.int8(k), arg)
+        D = d[y0:y1, x0:x1]
+        arg[~np.isfinite(D) | (D == 0)] = -1
+        self._parent[y0:y1, x0:x1] = arg
+
+
+class _LineCosts:
+    """Precomputed prefix costs for relaxing lines along axis 0 of an (n, m) array."""
+
+    def __init__(self, C: np.ndarray):
+        n1, m = C.shape
+        valid = np.isfinite(C)
+        seg = np.zeros((n1 + 1, m))
+        np.cumsum(~valid, axis=0, out=seg[1:])
+        P = np.zeros((n1 + 1, m))
+        np.cumsum(np.where(valid, C, 0.0), axis=0, out=P[1:])
+        self.seg = seg
+        self.P = P
+        self.Pmax = float(P[-1].max()) if P.size else 0.0
+
+    def relax(self, D: np.ndarray) -> bool:
+        """One forward and one backward segmented sweep, in place; True if anything improved.
+
+        Within a segment (a run of traversable edges) the best value reachable from behind is
+        ``min_j<=i (D[j] + P[i] - P[j])``: a prefix minimum of ``D - P``. Segments are kept
+        apart by offsetting each by a multiple of BIG (bigger than any value), so one
+        ``np.minimum.accumulate`` call handles every line and segment at once.
+        """
+        if D.shape[0] < 2:
+            return False
+        fin = np.isfinite(D)
+        if not fin.any():
+            return False
+        dmax = float(D.max(where=fin, initial=0.0))
+        big = 2.0 ** math.ceil(math.log2(2.0 * (dmax + self.Pmax) + 2.0))
+        off = self.seg * big
+        F = D - self.P
+        F -= off
+        np.minimum.accumulate(F, axis=0, out=F)
+        F += off
+        F += self.P
+        Bk = D + self.P
+        Bk += off
+        Bk = np.minimum.accumulate(Bk[::-1], axis=0)[::-1]
+        Bk -= off
+        Bk -= self.P
+        np.minimum(F, Bk, out=F)
+        # a value carried across a segment break is >= big - Pmax: not a real path
+        better = (F < D - _TOL * (1.0 + np.where(fin, D, 0.0))) & (F <= dmax + self.Pmax + 1.0)
+        if not better.any():
+            return False
+        np.copyto(D, F, where=better)
+        return True

@@ -1,42 +1,608 @@
-"""Retarget a BVH Motion onto the 16-joint rig (work in progress: API fixed, math landing)."""
+"""Retarget a BVH :class:`~voice_anim.bvh.Motion` onto the 16-joint rig (numpy, no bpy).
+
+Method (after the MakeWalk / Rokoko / Auto-Rig Pro common core, plus the paper behind issue 3):
+
+1. **Normalise** the clip to Y-up metres (:func:`voice_anim.bvh.normalize`), resolve the mapping.
+2. **Source FK** over all frames at once: world rotations ``S`` and positions of every joint.
+   The *bone direction* of a rig joint is the source direction from its mapped joint to the
+   joint mapped on the rig joint's tail (the next mapped joint, or fingers/toes/End Site).
+3. **Rest-pose alignment in world space**: the source rest is the OFFSET pose or frame 0
+   (``rest='auto'`` picks the one whose bone directions are closer to the rig's T-pose, so the
+   cgspeed files, whose frame 0 is a T-pose and OFFSET pose is not, use frame 0). A global
+   rotation ``G`` turns the rig's facing onto the source's; per bone, ``A = S_rest^-1 *
+   Q(G d_rig -> d_src) * G * R_rest`` (``Q`` the shortest arc between the rest bone directions)
+   so the reference frame ``S(t) * A`` twists like the source while it is T-pose-aligned.
+4. **Desired world frames**: the reference swung onto the exact source bone direction. The twist
+   of the hips and the trunk comes from the source's hip and shoulder lines, the twist of the
+   thigh and the upper arm from the plane of the knee/elbow (so the 1-DOF knee and the 1-DOF
+   elbow flexion can reach the source's bend), blended back to the reference when the limb is
+   straight.
+5. **Local frames, DOF projection and direction correction**, joint by joint from the root down,
+   against the *actual* (projected) parent: ``P = R_rest^-1 R_parent_rest W_parent^-1 W``, Euler
+   decomposition in the joint's rotation order, locked axes zeroed, then the bone direction is
+   corrected: for the 2-DOF joints (X then Z, or X then Y) the two angles are solved in closed
+   form so the bone points exactly along the source bone (equivalent to rotating it about
+   ``I3 = I1 x I2`` by the angle between source bone ``I1`` and target bone ``I2``, but staying
+   inside the DOF); hinges take the in-plane angle, clamped to their limits.
+6. **Root translation** = source hip path scaled by the leg-length ratio (thigh + shin), then
+   **ground alignment** so the feet stand on y = 0 during contacts.
+7. **Foot contacts** (SAN style, :mod:`voice_anim.contacts`) on the source ankles, foot locking
+   at the mean contact position with 2t^3 - 3t^2 + 1 blends, and **CCD IK** (:mod:`voice_anim.ik`)
+   on the legs (optionally the arms towards the scaled source wrists); floor penetration is
+   lifted by the same IK. The feet keep their world orientation.
+8. Quaternion hemisphere continuity and Euler unwrapping per joint.
+
+Every step is vectorized over frames; Python loops run over joints, CCD iterations and contact
+runs only. The metrics (:mod:`voice_anim.metrics`) are computed into ``RetargetResult.metrics``.
+"""
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .mapping import Mapping
+from . import bvh as bvh_mod
+from . import contacts as contacts_mod
+from . import ik as ik_mod
+from . import rotations as rot
+from .errors import MappingError
+from .mapping import END_JOINTS, Mapping, end_tail_spec, resolve_mapping
 from .rig import RIG, Rig
 
-__all__ = ["RetargetOptions", "RetargetResult", "retarget", "result_to_motion"]
+__all__ = ["RetargetOptions", "RetargetResult", "retarget", "result_to_motion", "SourceSkeleton",
+           "source_skeleton"]
+
+_Y = np.array([0.0, 1.0, 0.0])
+_X = np.array([1.0, 0.0, 0.0])
+_HINGE_PARENT = {"Left_Thigh": "Left_Shin", "Right_Thigh": "Right_Shin",
+                 "Left_Shoulder": "Left_Forearm", "Right_Shoulder": "Right_Forearm"}
 
 
 @dataclass
 class RetargetOptions:
-    ik_legs: bool = True
-    ik_arms: bool = False
-    foot_lock: bool = True
-    fps: float | None = None
-    rest: str = "auto"  # 'auto' | 'first_frame' | 'bind'
+    ik_legs: bool = True  # CCD IK on the legs (foot locking and floor)
+    ik_arms: bool = False  # CCD IK pulling the wrists onto the scaled source wrists
+    foot_lock: bool = True  # lock feet during detected contacts
+    fps: float | None = None  # resample the source to this frame rate first
+    rest: str = "auto"  # 'auto' | 'first_frame' | 'bind' (the OFFSET pose)
+    ground: bool = True  # shift the root so the feet stand on y = 0
+    blend_seconds: float = 5.0 / 30.0  # foot-lock blend in/out (~5 frames at 30 fps)
+    units: str = "auto"  # passed to bvh.normalize
+    up: str = "auto"
+    compute_metrics: bool = True
 
 
 @dataclass
 class RetargetResult:
-    names: tuple[str, ...]
+    names: tuple[str, ...]  # == rig.JOINT_NAMES
     frame_time: float
-    local_quaternions: np.ndarray
-    euler: np.ndarray
-    root_translation: np.ndarray
-    world_positions: np.ndarray
-    foot_contacts: np.ndarray
+    local_quaternions: np.ndarray  # (F,16,4) pose rotation of each joint in its rest frame
+    euler: np.ndarray  # (F,16,3) radians, X/Y/Z components, joint rotation_order, continuous
+    root_translation: np.ndarray  # (F,3) Hip head, world Y-up metres
+    world_positions: np.ndarray  # (F,16,3) joint heads after everything
+    foot_contacts: np.ndarray  # (F,2) bool, left/right (detected on the source)
     mapping: Mapping
     metrics: dict = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    world_rotations: np.ndarray | None = None  # (F,16,4) bone frames in world
+    tails: np.ndarray | None = None  # (F,16,3) bone tails in world
+    source_path: str | None = None
+    rest_used: str = ""
+    scale: float = 1.0  # rig leg length / source leg length
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.local_quaternions.shape[0])
 
 
-def retarget(motion, mapping="auto", options: RetargetOptions | None = None, rig: Rig = RIG) -> RetargetResult:
-    raise NotImplementedError
+# --------------------------------------------------------------------------- source side
+@dataclass
+class SourceSkeleton:
+    """The normalised source reduced to what the rig needs: per rig joint, head/tail world
+    positions over frames, world rotation of the mapped joint, and the chosen rest."""
+
+    heads: np.ndarray  # (F,16,3)
+    tails: np.ndarray  # (F,16,3)
+    rotations: np.ndarray  # (F,16,4) world rotation of each mapped source joint
+    rest_heads: np.ndarray  # (16,3)
+    rest_tails: np.ndarray  # (16,3)
+    rest_rotations: np.ndarray  # (16,4)
+    rest_used: str
+    body_height: float
+    leg_length: float  # mean thigh + shin length, metres
+
+    @property
+    def directions(self) -> np.ndarray:
+        d = self.tails - self.heads
+        return d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
 
 
-def result_to_motion(result: RetargetResult):
-    raise NotImplementedError
+def _tail_points(motion, mapping: Mapping, rig: Rig, wq, wp) -> np.ndarray:
+    """(F,16,3) source tail point of every rig bone."""
+    names = motion.names
+    idx = {n: i for i, n in enumerate(names)}
+    child_of = _chain_children(rig)
+    F = wp.shape[0]
+    tails = np.empty((F, len(rig.names), 3))
+    for j, tname in enumerate(rig.names):
+        src = idx[mapping.joints[tname]]
+        c = child_of.get(tname)
+        if c is not None:
+            tails[:, j] = wp[:, idx[mapping.joints[c]]]
+            continue
+        spec = mapping.tails.get(tname) or end_tail_spec(motion, mapping.joints[tname], tname)
+        pts = []
+        for s in spec:
+            if s.endswith("@end"):
+                k = idx.get(s[:-4])
+                if k is not None and motion.joints[k].end_site is not None:
+                    pts.append(wp[:, k] + rot.qrot(wq[:, k], motion.joints[k].end_site))
+            elif s in idx:
+                pts.append(wp[:, idx[s]])
+        if pts:
+            tails[:, j] = np.mean(pts, axis=0)
+        else:  # extend the joint's own offset, rotated by the joint
+            off = motion.joints[src].offset
+            if np.linalg.norm(off) < 1e-9:
+                off = np.array([0.0, 0.1, 0.0])
+            tails[:, j] = wp[:, src] + rot.qrot(wq[:, src], off)
+        # guard against zero-length end bones
+        bad = np.linalg.norm(tails[:, j] - wp[:, src], axis=-1) < 1e-9
+        if np.any(bad):
+            tails[bad, j] = wp[bad, src] + rot.qrot(wq[bad, src], np.array([0.0, 0.1, 0.0]))
+    return tails
+
+
+def _chain_children(rig: Rig) -> dict[str, str]:
+    out = {}
+    for j, name in enumerate(rig.names):
+        for k, other in enumerate(rig.names):
+            if rig.parents[k] == j and np.linalg.norm(rig.heads[k] - rig.tails[j]) < 1e-6:
+                out[name] = other
+                break
+    return out
+
+
+def _rest_score(dirs: np.ndarray, rig: Rig, heads: np.ndarray) -> float:
+    """Mean angle (deg) between rest bone directions and the rig's, after facing alignment."""
+    g = _facing_rotation(heads, rig)
+    tgt = rig.tails - rig.heads
+    tgt = tgt / np.linalg.norm(tgt, axis=-1, keepdims=True)
+    tgt = rot.qrot(g, tgt)
+    cos = np.clip(np.sum(dirs * tgt, -1), -1, 1)
+    return float(np.degrees(np.arccos(cos)).mean())
+
+
+def _facing_rotation(heads: np.ndarray, rig: Rig) -> np.ndarray:
+    """Quaternion G taking the rig's rest body frame (left=+X, up=+Y) onto the source's."""
+    n = rig.names
+    i = {k: n.index(k) for k in n}
+    lat = (heads[i["Left_Thigh"]] - heads[i["Right_Thigh"]]) + \
+          (heads[i["Left_Shoulder"]] - heads[i["Right_Shoulder"]])
+    up = heads[i["Neck"]] - heads[i["Hip"]]
+    return _frame_quat(up, lat)
+
+
+def _frame_quat(y_dir: np.ndarray, x_hint: np.ndarray) -> np.ndarray:
+    """Quaternion of the frame with Y along ``y_dir`` and X as close as possible to ``x_hint``."""
+    y = y_dir / np.maximum(np.linalg.norm(y_dir, axis=-1, keepdims=True), 1e-12)
+    x = x_hint - y * np.sum(x_hint * y, -1, keepdims=True)
+    nx = np.linalg.norm(x, axis=-1, keepdims=True)
+    # fall back to any perpendicular when the hint is parallel to y
+    alt = np.cross(y, np.where(np.abs(y[..., :1]) < 0.9, _X, np.array([0.0, 0.0, 1.0])))
+    x = np.where(nx < 1e-9, alt, x)
+    x = x / np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-12)
+    z = np.cross(x, y)
+    return rot.qfrom_matrix(np.stack([x, y, z], axis=-1))
+
+
+def source_skeleton(motion, mapping: Mapping, rig: Rig = RIG, rest: str = "auto",
+                    world=None) -> SourceSkeleton:
+    wq, wp = world if world is not None else motion.world_transforms()
+    idx = {n: i for i, n in enumerate(motion.names)}
+    src = np.array([idx[mapping.joints[t]] for t in rig.names])
+    heads = wp[:, src]
+    tails = _tail_points(motion, mapping, rig, wq, wp)
+    rotations = wq[:, src]
+    # rest candidates: OFFSET pose (rotations identity) and frame 0
+    bq, bp = _bind_world(motion)
+    b_tails = _tail_points(motion, mapping, rig, bq[None], bp[None])[0]
+    cand = {"bind": (bp[src], b_tails, bq[src])}
+    if heads.shape[0]:
+        cand["first_frame"] = (heads[0], tails[0], rotations[0])
+    if rest == "auto":
+        scores = {}
+        for k, (h, t, _) in cand.items():
+            d = t - h
+            d = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
+            scores[k] = _rest_score(d, rig, h)
+        rest_used = min(scores, key=scores.get)
+    else:
+        if rest not in cand:
+            raise ValueError(f"rest must be 'auto', 'first_frame' or 'bind', not {rest!r}")
+        rest_used = rest
+    rh, rt, rq = cand[rest_used]
+    i = {k: rig.names.index(k) for k in rig.names}
+    leg = []
+    for s in ("Left", "Right"):
+        leg.append(np.linalg.norm(rh[i[f"{s}_Shin"]] - rh[i[f"{s}_Thigh"]]) +
+                   np.linalg.norm(rh[i[f"{s}_Foot"]] - rh[i[f"{s}_Shin"]]))
+    allpts = np.concatenate([rh, rt])
+    height = float(np.ptp(allpts[:, 1]))
+    if height < 1e-6:
+        height = float(np.linalg.norm(np.ptp(allpts, axis=0)))
+    return SourceSkeleton(heads, tails, rotations, rh, rt, rq, rest_used, max(height, 1e-6),
+                          float(np.mean(leg)))
+
+
+def _bind_world(motion):
+    """World rotations/positions of the OFFSET pose (identity rotations, OFFSET translations)."""
+    J = len(motion.joints)
+    pos = motion.rest_positions()
+    return rot.qidentity((J,)), pos
+
+
+# --------------------------------------------------------------------------- solving
+def _wrap(x):
+    return (x + np.pi) % (2 * np.pi) - np.pi
+
+
+def _limit(joint, axis: str, x: np.ndarray) -> np.ndarray:
+    lo, hi = joint.limits.get(axis, (-180.0, 180.0))
+    return np.clip(x, np.radians(lo), np.radians(hi))
+
+
+def _best_first_angle(v: np.ndarray, second_axis: str, beta: np.ndarray) -> np.ndarray:
+    """For R = R_second(beta) Rx(alpha), the alpha that brings R*y closest to ``v``."""
+    w = rot.qrot(rot.axis_quat(second_axis, -beta), v)
+    return np.arctan2(w[:, 2], w[:, 1])
+
+
+def _project(P: np.ndarray, joint, v_local: np.ndarray) -> np.ndarray:
+    """Euler angles (N,3) in the joint's applied order, restricted to its DOF and limits, with
+    the bone direction corrected towards ``v_local`` (source direction in the rest frame).
+
+    * 3 DOF: exact (no projection needed).
+    * 'XZ' (X then Z, e.g. neck, hand): both angles set in closed form so the bone points along
+      the source bone, then clamped to the limits (X re-solved after a Z clamp).
+    * 'XY' (X then a twist Y about the rest bone axis, e.g. head, foot): Y is the projected twist
+      (clamped), X the flexion that best matches the direction for that twist.
+    * hinges ('X', or twist 'Y' then flex 'X'): the in-plane flexion angle, clamped, so a knee
+      or an elbow never bends backwards.
+    """
+    order = joint.rotation_order
+    e = rot.qto_euler(P, order)
+    free = np.array([a in joint.dof for a in order])
+    if len(joint.dof) == 3:
+        return e
+    # of the two equivalent Euler triples keep the one whose locked axes are nearest zero
+    alt = np.stack([e[:, 0] + np.pi, np.pi - e[:, 1], e[:, 2] + np.pi], axis=-1)
+    cost = np.abs(_wrap(e[:, ~free])).sum(-1)
+    cost_alt = np.abs(_wrap(alt[:, ~free])).sum(-1)
+    e = _wrap(np.where((cost_alt < cost)[:, None], alt, e)) * free
+    pos = {a: order.index(a) for a in order}
+    v = v_local / np.maximum(np.linalg.norm(v_local, axis=-1, keepdims=True), 1e-12)
+    if joint.dof == "XZ" and pos["X"] < pos["Z"]:
+        alpha = np.arcsin(np.clip(v[:, 2], -1, 1))
+        beta = np.arctan2(-v[:, 0], v[:, 1])
+        beta_c = _limit(joint, "Z", beta)
+        alpha = np.where(beta_c != beta, _best_first_angle(v, "Z", beta_c), alpha)
+        e[:, pos["X"]] = _limit(joint, "X", alpha)
+        e[:, pos["Z"]] = beta_c
+    elif joint.dof == "XY" and pos["X"] < pos["Y"]:
+        beta = _limit(joint, "Y", e[:, pos["Y"]])
+        e[:, pos["Y"]] = beta
+        e[:, pos["X"]] = _limit(joint, "X", _best_first_angle(v, "Y", beta))
+    elif "X" in joint.dof and (joint.dof == "X" or joint.dof == "YX"):
+        ix = pos["X"]
+        flex = np.arctan2(v[:, 2], v[:, 1])
+        lo, hi = joint.limits.get("X", (-180.0, 180.0))
+        if lo >= 0.0 and hi > 90.0:
+            # one-way hinge: past straight maps to straight, a wrap near -180 (fully folded)
+            # to the upper limit
+            flex = np.where(flex < -np.pi / 2, np.radians(hi), flex)
+        e[:, ix] = np.clip(flex, np.radians(lo), np.radians(hi))
+        if "Y" in joint.dof:
+            e[:, pos["Y"]] = _limit(joint, "Y", e[:, pos["Y"]])
+    else:
+        for a in joint.dof:
+            e[:, pos[a]] = _limit(joint, a, e[:, pos[a]])
+    return e
+
+
+def _to_xyz(e: np.ndarray, order: str) -> np.ndarray:
+    """Applied-order triple -> (x, y, z) components (Blender rotation_euler layout)."""
+    out = np.empty_like(e)
+    for k, a in enumerate(order):
+        out[..., "XYZ".index(a)] = e[..., k]
+    return out
+
+
+class _Solver:
+    """Top-down DOF-constrained solve of world frames onto the rig (vectorized over frames)."""
+
+    def __init__(self, rig: Rig):
+        self.rig = rig
+        self.rest_q = rot.qfrom_matrix(rig.rest_frames)  # (16,4)
+        J = len(rig.names)
+        # C_j = R_parent_rest^-1 R_rest (constant part of the parent->child chain)
+        self.c = np.array([rot.qmul(rot.qconj(self.rest_q[p]), self.rest_q[j]) if p >= 0
+                           else self.rest_q[j] for j, p in enumerate(rig.parents)])
+        self.local_offsets = np.zeros((J, 3))  # head offset in the parent's bone frame
+        for j, p in enumerate(rig.parents):
+            if p >= 0:
+                self.local_offsets[j] = rot.qrot(rot.qconj(self.rest_q[p]), rig.heads[j] - rig.heads[p])
+
+    def local_from_world(self, j: int, w_parent: np.ndarray | None, w: np.ndarray) -> np.ndarray:
+        if w_parent is None:
+            return rot.qmul(rot.qconj(self.rest_q[j]), w)
+        return rot.qmul(rot.qconj(self.c[j]), rot.qmul(rot.qconj(w_parent), w))
+
+    def world_from_local(self, j: int, w_parent: np.ndarray | None, p: np.ndarray) -> np.ndarray:
+        if w_parent is None:
+            return rot.qmul(self.rest_q[j], p)
+        return rot.qmul(rot.qmul(w_parent, self.c[j]), p)
+
+    def solve_joint(self, j: int, w_parent, w_des: np.ndarray, d_des: np.ndarray):
+        """-> (euler (N,3) applied order, local quat, world quat) for joint j."""
+        joint = self.rig.joints[j]
+        P = self.local_from_world(j, w_parent, w_des)
+        if w_parent is None:
+            v_local = rot.qrot(rot.qconj(self.rest_q[j]), d_des)
+        else:
+            v_local = rot.qrot(rot.qconj(rot.qmul(w_parent, self.c[j])), d_des)
+        e = _project(P, joint, v_local)
+        q = rot.qfrom_euler(e, joint.rotation_order)
+        return e, q, self.world_from_local(j, w_parent, q)
+
+    def fk(self, root_pos: np.ndarray, world_q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Heads and tails (F,16,3) from root positions and world bone frames."""
+        F = world_q.shape[0]
+        J = len(self.rig.names)
+        heads = np.empty((F, J, 3))
+        for j, p in enumerate(self.rig.parents):
+            if p < 0:
+                heads[:, j] = root_pos
+            else:
+                heads[:, j] = heads[:, p] + rot.qrot(world_q[:, p], self.local_offsets[j])
+        tails = heads + rot.qrot(world_q, _Y[None, None] * self.rig.lengths[None, :, None])
+        return heads, tails
+
+
+def _bend_weight(a: np.ndarray, b: np.ndarray, full_deg: float = 15.0) -> np.ndarray:
+    s = np.linalg.norm(np.cross(a, b), axis=-1)
+    return np.clip(s / np.sin(np.radians(full_deg)), 0.0, 1.0)
+
+
+def _plane_normal(a: np.ndarray, b: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """Unit ``a x b`` (hinge axis of a bend from a towards b), blended into ``fallback`` (made
+    perpendicular to a) when a and b are nearly parallel."""
+    n = np.cross(a, b)
+    n_hat = n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
+    fb = fallback - a * np.sum(fallback * a, -1, keepdims=True)
+    fb = fb / np.maximum(np.linalg.norm(fb, axis=-1, keepdims=True), 1e-12)
+    w = _bend_weight(a, b)[:, None]
+    x = w * n_hat + (1 - w) * fb
+    bad = np.linalg.norm(x, axis=-1) < 1e-6
+    x[bad] = fb[bad]
+    return x / np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-12)
+
+
+def _desired_frames(src: SourceSkeleton, rig: Rig, solver: _Solver) -> np.ndarray:
+    """(F,16,4) desired world bone frames (directions exact, twist from the rules above)."""
+    names = rig.names
+    i = {n: k for k, n in enumerate(names)}
+    d_src = src.directions  # (F,16,3)
+    # rest alignment
+    g = _facing_rotation(src.rest_heads, rig)
+    tgt_dir = rig.tails - rig.heads
+    rest_dir = src.rest_tails - src.rest_heads
+    q_align = rot.qbetween(rot.qrot(g, tgt_dir), rest_dir)  # (16,4)
+    A = rot.qmul(rot.qconj(src.rest_rotations), rot.qmul(q_align, rot.qmul(g, solver.rest_q)))
+    w_ref = rot.qmul(src.rotations, A[None])  # (F,16,4)
+    # swing the reference onto the exact direction
+    y_ref = rot.qrot(w_ref, _Y)
+    w_des = rot.qmul(rot.qbetween(y_ref, d_src), w_ref)
+    # twist rules
+    h = src.heads
+    hip_lat = h[:, i["Left_Thigh"]] - h[:, i["Right_Thigh"]]
+    sh_lat = h[:, i["Left_Shoulder"]] - h[:, i["Right_Shoulder"]]
+    for name, lat in (("Hip", hip_lat), ("Trunk_comp", sh_lat)):
+        k = i[name]
+        x_rest = rig.rest_frames[k][:, 0]  # (1,0,0) for both
+        # lateral hint expressed so that the rig's rest X maps onto it
+        w_des[:, k] = _frame_quat(d_src[:, k], lat * np.sign(x_rest[0] or 1.0))
+    for upper, lower in _HINGE_PARENT.items():
+        ku, kl = i[upper], i[lower]
+        u, f = d_src[:, ku], d_src[:, kl]
+        x_ref = rot.qrot(w_des[:, ku], _X)
+        hint = _plane_normal(u, f, x_ref)
+        if upper.endswith("Thigh"):
+            # a straight leg takes its twist from the plane of shin and foot (toe direction)
+            foot = d_src[:, i[lower.replace("Shin", "Foot")]]
+            foot_n = _plane_normal(foot, f, x_ref)
+            w_knee = _bend_weight(u, f)
+            hint = w_knee[:, None] * hint + (1 - w_knee[:, None]) * foot_n
+        w_des[:, ku] = _frame_quat(u, hint)
+    return w_des
+
+
+def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
+             rig: Rig = RIG) -> RetargetResult:
+    """Retarget ``motion`` (a parsed :class:`~voice_anim.bvh.Motion`) onto ``rig``."""
+    opts = options or RetargetOptions()
+    warnings: list[str] = list(motion.warnings)
+    m = bvh_mod.normalize(motion, units=opts.units, up=opts.up)
+    if opts.fps:
+        m = m.resample(opts.fps)
+    if m.n_frames == 0:
+        raise bvh_mod.BVHError("the clip has no frames to retarget", motion.path)
+    mp = resolve_mapping(m, mapping)
+    world = m.world_transforms()
+    src = source_skeleton(m, mp, rig, opts.rest, world)
+    solver = _Solver(rig)
+    F, J = src.heads.shape[0], len(rig.names)
+    scale = (rig.lengths[rig.index("Left_Thigh")] + rig.lengths[rig.index("Left_Shin")]) / max(src.leg_length, 1e-9)
+
+    w_des = _desired_frames(src, rig, solver)
+    d_src = src.directions
+    euler_app = np.zeros((F, J, 3))
+    local_q = np.empty((F, J, 4))
+    world_q = np.empty((F, J, 4))
+    for j, p in enumerate(rig.parents):
+        e, q, w = solver.solve_joint(j, None if p < 0 else world_q[:, p], w_des[:, j], d_src[:, j])
+        euler_app[:, j], local_q[:, j], world_q[:, j] = e, q, w
+
+    # root translation, scaled; ground alignment after contacts are known
+    hip_src = src.heads[:, rig.index("Hip")]
+    root = hip_src * scale
+    heads, tails = solver.fk(root, world_q)
+
+    # contacts on the source ankles
+    feet = [rig.index("Left_Foot"), rig.index("Right_Foot")]
+    contacts = contacts_mod.detect_contacts(src.heads[:, feet], m.frame_time, src.body_height)
+    ankle_rest = rig.heads[feet, 1]  # rest ankle heights
+    toe_rest = rig.tails[feet, 1]
+    if opts.ground:
+        sole = np.minimum(heads[:, feet, 1] - ankle_rest, tails[:, feet, 1] - toe_rest)  # (F,2)
+        if contacts.any():
+            offset = -float(np.median(sole[contacts]))
+        else:
+            offset = -float(np.percentile(sole.min(axis=1), 5))
+        root = root + np.array([0.0, offset, 0.0])
+        heads, tails = solver.fk(root, world_q)
+
+    if opts.ik_legs:
+        world_q, euler_app, local_q = _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads,
+                                              tails, contacts, m.frame_time, opts)
+        heads, tails = solver.fk(root, world_q)
+    if opts.ik_arms:
+        world_q, euler_app, local_q = _arm_ik(solver, rig, root, world_q, euler_app, local_q, heads,
+                                              src, scale)
+        heads, tails = solver.fk(root, world_q)
+
+    # continuity
+    local_q = rot.qcontinuous(local_q, axis=0)
+    euler_xyz = np.empty_like(euler_app)
+    for j, joint in enumerate(rig.joints):
+        e = rot.unwrap_euler(euler_app[:, j], joint.rotation_order, alternatives=len(joint.dof) == 3)
+        euler_xyz[:, j] = _to_xyz(e, joint.rotation_order)
+
+    res = RetargetResult(tuple(rig.names), float(m.frame_time), local_q, euler_xyz, root, heads,
+                         contacts, mp, {}, warnings, world_q, tails, motion.path, src.rest_used,
+                         float(scale))
+    if opts.compute_metrics:
+        from .metrics import evaluate
+        res.metrics = evaluate(m, res, mp, source=src)
+    return res
+
+
+def _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads, tails, contacts, frame_time, opts):
+    F = world_q.shape[0]
+    fps = 1.0 / frame_time
+    blend = max(1, int(round(opts.blend_seconds * fps)))
+    for side_i, side in enumerate(("Left", "Right")):
+        kt, ks, kf = (rig.index(f"{side}_{n}") for n in ("Thigh", "Shin", "Foot"))
+        ankle = heads[:, kf].copy()
+        goal = ankle.copy()
+        if opts.foot_lock:
+            w, run = contacts_mod.lock_weights(contacts[:, side_i], blend)
+            runs = contacts_mod.contact_runs(contacts[:, side_i])
+            if runs:
+                locks = np.array([ankle[s:e].mean(axis=0) for s, e in runs])
+                locks[:, 1] = np.maximum(locks[:, 1], rig.heads[kf, 1])  # stand on the floor
+                target = locks[np.maximum(run, 0)]
+                goal = np.where((run >= 0)[:, None], ankle + w[:, None] * (target - ankle), ankle)
+        # floor: ankle and toe never below their rest heights over y = 0
+        toe = tails[:, kf]
+        lift = np.maximum.reduce([np.zeros(F), rig.heads[kf, 1] - goal[:, 1],
+                                  rig.tails[kf, 1] - (toe[:, 1] + goal[:, 1] - ankle[:, 1])])
+        goal[:, 1] += lift
+        active = np.linalg.norm(goal - ankle, axis=-1) > 1e-6
+        if not np.any(active):
+            continue
+        wt = world_q[active, kt]
+        theta = euler_app[active, ks, rig.joints[ks].rotation_order.index("X")]
+        lo, hi = rig.joints[ks].limits.get("X", (0.0, 155.0))
+        w_new, th_new = ik_mod.ccd_two_bone(heads[active, kt], wt, solver.c[ks], theta,
+                                            rig.lengths[kt], rig.lengths[ks], goal[active],
+                                            limits=(np.radians(lo), np.radians(hi)))
+        foot_world = world_q[active, kf]  # keep the foot's world orientation
+        # thigh (3 DOF): exact
+        p_hip = world_q[active, rig.parents[kt]]
+        P = solver.local_from_world(kt, p_hip, w_new)
+        e = rot.qto_euler(P, rig.joints[kt].rotation_order)
+        euler_app[active, kt] = e
+        local_q[active, kt] = rot.qfrom_euler(e, rig.joints[kt].rotation_order)
+        world_q[active, kt] = solver.world_from_local(kt, p_hip, local_q[active, kt])
+        # shin: hinge only
+        es = np.zeros((int(active.sum()), 3))
+        es[:, rig.joints[ks].rotation_order.index("X")] = th_new
+        euler_app[active, ks] = es
+        local_q[active, ks] = rot.qfrom_euler(es, rig.joints[ks].rotation_order)
+        world_q[active, ks] = solver.world_from_local(ks, world_q[active, kt], local_q[active, ks])
+        # foot: re-solve to the old world frame
+        d = rot.qrot(foot_world, _Y)
+        e, q, wq = solver.solve_joint(kf, world_q[active, ks], foot_world, d)
+        euler_app[active, kf], local_q[active, kf], world_q[active, kf] = e, q, wq
+    return world_q, euler_app, local_q
+
+
+def _arm_ik(solver, rig, root, world_q, euler_app, local_q, heads, src, scale):
+    """Pull each wrist onto the source wrist, relative to the shoulder and scaled."""
+    for side in ("Left", "Right"):
+        ku, kf, kh = (rig.index(f"{side}_{n}") for n in ("Shoulder", "Forearm", "Hand"))
+        arm_src = src.heads[:, kh] - src.heads[:, ku]
+        src_len = np.linalg.norm(src.rest_heads[kf] - src.rest_heads[ku]) + \
+            np.linalg.norm(src.rest_heads[kh] - src.rest_heads[kf])
+        tgt_len = rig.lengths[ku] + rig.lengths[kf]
+        goal = heads[:, ku] + arm_src * (tgt_len / max(src_len, 1e-9))
+        order = rig.joints[kf].rotation_order
+        theta = euler_app[:, kf, order.index("X")]
+        twist = euler_app[:, kf, order.index("Y")]
+        # IK on the hinge with the forearm twist kept: C includes nothing of the twist since
+        # Rx(theta) Ry(twist) leaves the bone direction to theta alone
+        lo, hi = rig.joints[kf].limits.get("X", (0.0, 155.0))
+        w_new, th_new = ik_mod.ccd_two_bone(heads[:, ku], world_q[:, ku], solver.c[kf], theta,
+                                            rig.lengths[ku], rig.lengths[kf], goal,
+                                            limits=(np.radians(lo), np.radians(hi)))
+        hand_world = world_q[:, kh]
+        p = world_q[:, rig.parents[ku]]
+        P = solver.local_from_world(ku, p, w_new)
+        e = rot.qto_euler(P, rig.joints[ku].rotation_order)
+        euler_app[:, ku] = e
+        local_q[:, ku] = rot.qfrom_euler(e, rig.joints[ku].rotation_order)
+        world_q[:, ku] = solver.world_from_local(ku, p, local_q[:, ku])
+        ef = np.zeros_like(euler_app[:, kf])
+        ef[:, order.index("X")] = th_new
+        ef[:, order.index("Y")] = twist
+        euler_app[:, kf] = ef
+        local_q[:, kf] = rot.qfrom_euler(ef, order)
+        world_q[:, kf] = solver.world_from_local(kf, world_q[:, ku], local_q[:, kf])
+        d = rot.qrot(hand_world, _Y)
+        e, q, wq = solver.solve_joint(kh, world_q[:, kf], hand_world, d)
+        euler_app[:, kh], local_q[:, kh], world_q[:, kh] = e, q, wq
+    return world_q, euler_app, local_q
+
+
+# --------------------------------------------------------------------------- output
+def result_to_motion(result: RetargetResult, rig: Rig = RIG, *, rotation_channels: str = "ZXY") -> "bvh_mod.Motion":
+    """The 16-joint rig Motion (Y-up, metres, exact joint names) for :func:`bvh.write_bvh`.
+
+    A BVH local rotation is expressed in world-aligned rest axes, so each joint's BVH rotation
+    is the pose rotation conjugated by its rest frame: ``L = R_rest P R_rest^-1``."""
+    rest_q = rot.qfrom_matrix(rig.rest_frames)
+    lq = rot.qmul(rot.qmul(rest_q[None], result.local_quaternions), rot.qconj(rest_q)[None])
+    end_sites = []
+    has_child = set(int(p) for p in rig.parents if p >= 0)
+    for j in range(len(rig.names)):
+        end_sites.append(None if j in has_child else rig.tails[j] - rig.heads[j])
+    path = None
+    if result.source_path:
+        path = os.path.splitext(os.path.basename(result.source_path))[0] + ".bvh"
+    return bvh_mod.Motion.from_arrays(rig.names, rig.parents, rig.offsets, lq,
+                                      result.root_translation, result.frame_time,
+                                      end_sites=end_sites, rotation_channels=rotation_channels,
+                                      path=path, meta={"normalized": True, "unit_scale": 1.0,
+                                                       "up": "Y", "source_units": "m"})

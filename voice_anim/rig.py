@@ -15,6 +15,9 @@ Conventions (the whole core uses them):
 * ``rotation_order`` uses Blender's ``rotation_mode`` meaning: ``'XYZ'`` rotates about X first,
   then Y, then Z (matrix ``Rz @ Ry @ Rx``). ``dof`` lists the free axes, in the order they are
   applied; the remaining axes are locked at zero.
+* The foot's two DOF are flexion (X) and toe-in/out (Z, about the axis normal to the sole
+  plane): with them a foot can point where the source foot points; a roll about the foot's
+  own axis would not change its direction, so it is the locked one.
 * Knee and elbow flexion is a positive rotation about the bone's local X axis, and both are
   limited to one side (``limits``), so they bend one way only.
 
@@ -32,7 +35,7 @@ Left/Right_Forearm  Sh.   2      Y, X                          YXZ
 Left/Right_Hand   Forearm 2      X, Z                          XZY
 Left/Right_Thigh  Hip     3      Y, Z, X                       YZX
 Left/Right_Shin   Thigh   1      X                             XYZ
-Left/Right_Foot   Shin    2      X, Y                          XYZ
+Left/Right_Foot   Shin    2      X, Z                          XZY
 ================  ======  =====  ============================  =====================
 """
 from __future__ import annotations
@@ -85,7 +88,7 @@ def _leg(side: str, s: float) -> list[RigJoint]:
         RigJoint(f"{side}_Shin", f"{side}_Thigh", (x, 0.50, 0.0), (x, 0.08, 0.0), x_axis,
                  "XYZ", "X", {"X": (0.0, 155.0)}),
         RigJoint(f"{side}_Foot", f"{side}_Shin", (x, 0.08, 0.0), (x, 0.02, 0.17), x_axis,
-                 "XYZ", "XY", {"X": (-60.0, 60.0), "Y": (-40.0, 40.0)}),
+                 "XZY", "XZ", {"X": (-60.0, 90.0), "Z": (-40.0, 40.0)}),
     ]
 
 

@@ -1,0 +1,57 @@
+"""CCD inverse kinematics for a two-bone limb with a hinge (thigh + knee, upper arm + elbow).
+
+Cyclic Coordinate Descent (Wang & Chen 1991; Kenwright 2012 for a survey): each iteration
+rotates the hinge about its own axis so the end points at the goal (clamped to the hinge
+limits, so a knee never bends backwards), then rotates the upper bone (3 DOF) by the shortest
+arc that brings the end onto the goal line. Everything is vectorized over frames; the loop is
+over a fixed, small number of iterations.
+
+Chain model (matches ``rig.py``): the upper bone's world frame ``W_u`` (quaternion of its bone
+frame, Y along the bone), upper length ``L_u``; the lower bone's world frame is
+``W_u * C * Rx(theta) * T`` where ``C = R_upper_rest^-1 R_lower_rest`` is constant and ``T`` a
+twist about the lower bone's own Y axis that IK leaves alone; lower length ``L_l``.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import rotations as rot
+
+__all__ = ["ccd_two_bone", "two_bone_end"]
+
+_Y = np.array([0.0, 1.0, 0.0])
+_X = np.array([1.0, 0.0, 0.0])
+
+
+def two_bone_end(root, w_upper, c_quat, theta, len_upper, len_lower):
+    """(knee, end) world positions of the chain."""
+    knee = root + rot.qrot(w_upper, _Y * len_upper)
+    w_lower = rot.qmul(rot.qmul(w_upper, c_quat), rot.axis_quat("X", theta))
+    end = knee + rot.qrot(w_lower, _Y * len_lower)
+    return knee, end
+
+
+def ccd_two_bone(root, w_upper, c_quat, theta, len_upper, len_lower, goal,
+                 limits=(0.0, np.radians(155.0)), iterations: int = 16, tol: float = 1e-4):
+    """Solve for (w_upper (N,4), theta (N,)) so the chain end reaches ``goal`` (N,3)."""
+    w_upper = np.array(w_upper, float)
+    theta = np.array(theta, float)
+    c_quat = np.broadcast_to(np.asarray(c_quat, float), w_upper.shape)
+    lo, hi = limits
+    for _ in range(iterations):
+        knee, end = two_bone_end(root, w_upper, c_quat, theta, len_upper, len_lower)
+        if np.max(np.linalg.norm(end - goal, axis=-1), initial=0.0) < tol:
+            break
+        # 1) hinge about its axis
+        axis = rot.qrot(rot.qmul(w_upper, c_quat), _X)
+        u = end - knee
+        g = goal - knee
+        u_p = u - axis * np.sum(u * axis, -1, keepdims=True)
+        g_p = g - axis * np.sum(g * axis, -1, keepdims=True)
+        phi = np.arctan2(np.sum(axis * np.cross(u_p, g_p), -1), np.sum(u_p * g_p, -1))
+        theta = np.clip(theta + phi, lo, hi)
+        # 2) upper bone: shortest arc from the current end direction to the goal direction
+        knee, end = two_bone_end(root, w_upper, c_quat, theta, len_upper, len_lower)
+        q = rot.qbetween(end - root, goal - root)
+        w_upper = rot.qnormalize(rot.qmul(q, w_upper))
+    return w_upper, theta

@@ -24,7 +24,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .commands import describe, validate_command
 from .errors import PlannerError
+from .locomotion import choose_clips
 from .planner import DistanceField, Grid
 
 __all__ = ["ObstacleSpec", "CharacterState", "SimConfig", "Simulation"]
@@ -84,6 +86,16 @@ class SimConfig:
     deadlock_steps: int = 30  # steps without progress before a deadlock is declared
 
 
+
+IDLE, FREE, GOAL, PLAY = 0, 1, 2, 3  # character modes
+_MODE_TEXT = {IDLE: "idle", FREE: "walking", GOAL: "heading to a goal", PLAY: "playing"}
+
+
+def _wrap(a):
+    """Wrap angles to (-pi, pi]."""
+    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+
+
 class Simulation:
     """Several characters walking over one grid; call :meth:`step` once per frame.
 
@@ -95,58 +107,872 @@ class Simulation:
             message = sim.apply(cmd)        # PlannerError on invalid commands
         states = sim.step(1.0 / fps)        # list[CharacterState], in add order
 
-    Obstacles added by the ``add_obstacle`` command live in :attr:`added_obstacles` (the
-    Blender side may mirror them as objects; a scene obstacle with the same name replaces
-    them). Scene obstacles removed by ``remove_obstacle`` are listed in
-    :attr:`removed_obstacles` and ignored by later ``set_obstacles`` calls.
+    ``grid`` gives the extent, cell size, static walls (``grid.free``) and ground heights; the
+    simulation keeps its own inflated planning grid (:attr:`plan`). Obstacles added by the
+    ``add_obstacle`` command live in :attr:`added_obstacles` (the Blender side may mirror them
+    as objects; a scene obstacle with the same name replaces them). Scene obstacles removed by
+    ``remove_obstacle`` are listed in :attr:`removed_obstacles` and ignored by later
+    ``set_obstacles`` calls. ``cursor_xy`` (settable) is where ``"at": "cursor"`` drops one.
     """
 
     def __init__(self, grid: Grid, config: SimConfig | None = None):
-        raise NotImplementedError
+        self.grid = grid
+        self.config = config or SimConfig()
+        cfg = self.config
+        if cfg.heading_mode not in ("smooth", "octant"):
+            raise PlannerError(f"SimConfig.heading_mode must be 'smooth' or 'octant', "
+                               f"got {cfg.heading_mode!r}")
+        self.margin = cfg.radius + cfg.clearance
+        self.plan = Grid(grid.width, grid.height, grid.cell_size, grid.origin)
+        self.plan.heights[:] = grid.heights
+        # static walls of the user's grid, inflated by the safety margin
+        self._base_free = grid.free & ~grid.clearance(self.margin)
+        self._cover = np.zeros((grid.height, grid.width), dtype=np.int32)
+        self._obstacle_cells: dict[str, tuple[ObstacleSpec, np.ndarray]] = {}
+        self.plan.free[:] = self._base_free
+        self.plan_version = 0
+        self.scene_obstacles: list[ObstacleSpec] = []
+        self.added_obstacles: list[ObstacleSpec] = []
+        self.removed_obstacles: set[str] = set()
+        self.targets: dict[str, tuple[float, float]] = {}
+        self.cursor_xy: tuple[float, float] | None = None
+        self._fields: dict[tuple, DistanceField] = {}
+        self._free_cells_cache: tuple[int, np.ndarray] | None = None
+        self._snap_cache: dict = {}
+        self._undo: list[tuple[str, dict]] = []
+        self._added_count = 0
+        self.time = 0.0
+        self.deadlocks = 0  # deadlocks detected (and side-stepped) so far
+        self._names: list[str] = []
+        n0 = 0
+        self._pos = np.zeros((n0, 2))
+        self._z = np.zeros(n0)
+        self._heading = np.zeros(n0)
+        self._heading_target = np.zeros(n0)
+        self._speed = np.zeros(n0)
+        self._ang_speed = np.zeros(n0)
+        self._grade = np.zeros(n0)
+        self._run = np.zeros(n0, dtype=bool)
+        self._factor = np.ones(n0)
+        self._mode = np.zeros(n0, dtype=np.int64)
+        self._selected = np.zeros(n0, dtype=bool)
+        self._arrived = np.zeros(n0, dtype=bool)
+        self._play_left = np.zeros(n0)
+        self._best = np.full(n0, np.inf)
+        self._stall = np.zeros(n0, dtype=np.int64)
+        self._side_left = np.zeros(n0)
+        self._side_sign = np.ones(n0)
+        self._priority = np.zeros(n0)
+        self._goal: list[str | None] = []
+        self._goal_key: list[tuple | None] = []
+        self._active_key: list[tuple | None] = []
+        self._fallback_version: list[int] = []
+        self._play: list[str | None] = []
+        self._status: list[str] = []
+        self._clips: list[str] = []
+        self._rates = np.zeros(n0)
 
+    # -- scene input -------------------------------------------------------------------------
     def add_character(self, name: str, position_xy: tuple[float, float],
                       heading: float = 0.0) -> int:
-        """Add a character; returns its 1-based number (as in "select character one")."""
-        raise NotImplementedError
+        """Add a character; returns its 1-based number (as in "select character one").
+
+        A start outside the grid is moved to the nearest grid point; a start overlapping
+        another character is moved to the nearest spot that does not (status says so)."""
+        status = "idle"
+        xy = np.array([float(position_xy[0]), float(position_xy[1])])
+        x0, y0, x1, y1 = self.grid.extent
+        clamped = np.array([min(max(xy[0], x0), x1), min(max(xy[1], y0), y1)])
+        if not np.allclose(clamped, xy):
+            status = (f"started outside the grid at ({xy[0]:.2f}, {xy[1]:.2f}): moved to "
+                      f"({clamped[0]:.2f}, {clamped[1]:.2f})")
+            xy = clamped
+        if len(self._names) and self._overlaps(xy):
+            xy = self._free_spot_near(xy)
+            status = f"start overlapped another character: moved to ({xy[0]:.2f}, {xy[1]:.2f})"
+        i = len(self._names)
+        self._names.append(str(name))
+        self._pos = np.vstack([self._pos, xy[None, :]])
+        self._z = np.append(self._z, float(self.plan.height_at(xy[None, :])[0]))
+        self._heading = np.append(self._heading, float(heading))
+        self._heading_target = np.append(self._heading_target, float(heading))
+        for attr, val in (("_speed", 0.0), ("_ang_speed", 0.0), ("_grade", 0.0),
+                          ("_factor", 1.0), ("_play_left", 0.0), ("_best", np.inf),
+                          ("_side_left", 0.0), ("_side_sign", 1.0 if i % 2 == 0 else -1.0),
+                          ("_priority", float(i)), ("_rates", 1.0)):
+            setattr(self, attr, np.append(getattr(self, attr), val))
+        self._run = np.append(self._run, False)
+        self._arrived = np.append(self._arrived, False)
+        self._mode = np.append(self._mode, IDLE)
+        self._stall = np.append(self._stall, 0)
+        self._selected = np.append(self._selected, i == 0)
+        if i > 0 and not self._selected[:i].any():
+            self._selected[i] = True
+        self._goal.append(None)
+        self._goal_key.append(None)
+        self._active_key.append(None)
+        self._fallback_version.append(-1)
+        self._play.append(None)
+        self._status.append(status)
+        self._clips.append("idle")
+        return i + 1
 
     def set_obstacles(self, obstacles: list[ObstacleSpec]) -> None:
-        """Give the full obstacle list of this frame; changes update the fields incrementally."""
-        raise NotImplementedError
+        """Give the full obstacle list of this frame; only the obstacles that appeared, moved,
+        changed size or disappeared are re-rasterized, and the fields update incrementally."""
+        self.scene_obstacles = list(obstacles)
+        self._sync_obstacles()
 
     def set_targets(self, targets: dict[str, tuple[float, float]]) -> None:
         """Named goal points; ``"target"`` is the default name used by "go to the target"."""
-        raise NotImplementedError
+        self.targets = {str(k): (float(v[0]), float(v[1])) for k, v in targets.items()}
 
     def set_heights(self, heights: np.ndarray) -> None:
-        """Ground height per grid point, shape (H, W) (from ray casts); root z follows it."""
-        raise NotImplementedError
+        """Ground height per grid point, shape (H, W) (from ray casts); root z follows it and
+        edges steeper than ``max_step`` / ``max_slope`` become walls."""
+        heights = np.asarray(heights, dtype=np.float64)
+        if heights.shape != self.plan.heights.shape:
+            raise PlannerError(f"set_heights: expected an array of shape "
+                               f"{self.plan.heights.shape} (rows = grid height), got "
+                               f"{heights.shape}")
+        if not np.isfinite(heights).all():
+            raise PlannerError("set_heights: heights contain NaN or inf (a ray cast missed the "
+                               "ground?); fill the misses before passing them")
+        self.plan.heights[:] = heights
+        self.grid.heights[:] = heights
+        self._z = self.plan.height_at(self._pos) if len(self._names) else self._z
+        self.plan_version += 1
 
-    def apply(self, command: dict) -> str:
-        """Execute one command dict (shapes in voice_anim.commands) for the selected characters.
-
-        Returns a human-readable message; raises PlannerError on an unknown or invalid command.
-        """
-        raise NotImplementedError
-
-    def step(self, dt: float) -> list[CharacterState]:
-        """Advance every character by ``dt`` seconds and return their states."""
-        raise NotImplementedError
-
-    def obstacle_spawn_point(self, where: str = "front",
-                             cursor_xy: tuple[float, float] | None = None) -> tuple[float, float]:
-        """Where "add an obstacle" puts it: in front of the selected character, or the cursor."""
-        raise NotImplementedError
-
+    # -- queries -----------------------------------------------------------------------------
     @property
     def characters(self) -> list[str]:
         """Character names in add order (index + 1 = character number)."""
-        raise NotImplementedError
+        return list(self._names)
 
     @property
     def selected(self) -> list[int]:
         """1-based numbers of the selected characters."""
-        raise NotImplementedError
+        return [int(i) + 1 for i in np.nonzero(self._selected)[0]]
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(n, 3) root positions x, y, z."""
+        return np.column_stack([self._pos, self._z]) if len(self._names) else np.zeros((0, 3))
+
+    @property
+    def field_count(self) -> int:
+        """Number of live distance fields (one per distinct goal)."""
+        return len(self._fields)
+
+    def fields(self) -> dict[tuple, DistanceField]:
+        return dict(self._fields)
 
     def states(self) -> list[CharacterState]:
         """Current states without stepping."""
-        raise NotImplementedError
+        out = []
+        for i, name in enumerate(self._names):
+            out.append(CharacterState(
+                name=name,
+                position=np.array([self._pos[i, 0], self._pos[i, 1], self._z[i]]),
+                heading=float(self._heading[i]), speed=float(self._speed[i]),
+                clip=self._clips[i], clip_rate=float(self._rates[i]), goal=self._goal[i],
+                status=self._status[i], selected=bool(self._selected[i])))
+        return out
+
+    def obstacle_spawn_point(self, where: str = "front",
+                             cursor_xy: tuple[float, float] | None = None) -> tuple[float, float]:
+        """Where "add an obstacle" puts it: ``obstacle_distance`` metres in front of the first
+        selected character (``'front'``), or at the 3D cursor (``'cursor'``)."""
+        if where == "cursor":
+            cur = cursor_xy if cursor_xy is not None else self.cursor_xy
+            if cur is None:
+                raise PlannerError('add_obstacle at "cursor": no cursor position was given; '
+                                   "pass cursor_xy or set Simulation.cursor_xy")
+            return (float(cur[0]), float(cur[1]))
+        if where != "front":
+            raise PlannerError(f"obstacle spawn point must be 'front' or 'cursor', got {where!r}")
+        if not self._names:
+            x0, y0, x1, y1 = self.grid.extent
+            return (0.5 * (x0 + x1), 0.5 * (y0 + y1))
+        sel = np.nonzero(self._selected)[0]
+        i = int(sel[0]) if len(sel) else 0
+        h = self._heading[i]
+        dist = self.config.obstacle_distance
+        return (float(self._pos[i, 0] + dist * math.cos(h)),
+                float(self._pos[i, 1] + dist * math.sin(h)))
+
+    # -- obstacles ---------------------------------------------------------------------------
+    def _effective_obstacles(self) -> dict[str, ObstacleSpec]:
+        out: dict[str, ObstacleSpec] = {}
+        for ob in self.added_obstacles:
+            out[ob.name] = ob
+        for ob in self.scene_obstacles:
+            if ob.name not in self.removed_obstacles:
+                out[ob.name] = ob
+        return out
+
+    def _sync_obstacles(self) -> None:
+        """Diff the effective obstacle list against the rasterized one; touch only changes."""
+        want = self._effective_obstacles()
+        cover = self._cover
+        changed = False
+        for name in list(self._obstacle_cells):
+            spec, cells = self._obstacle_cells[name]
+            new = want.get(name)
+            if new is not None and _same_box(spec, new):
+                continue
+            cover[cells[:, 1], cells[:, 0]] -= 1
+            del self._obstacle_cells[name]
+            changed = True
+        for name, spec in want.items():
+            if name in self._obstacle_cells:
+                continue
+            if not (spec.size[0] > 0 and spec.size[1] > 0):
+                continue  # a degenerate box blocks nothing
+            cells = self.plan.footprint_cells(spec.center, spec.size, spec.angle,
+                                              margin=self.margin)
+            cover[cells[:, 1], cells[:, 0]] += 1
+            self._obstacle_cells[name] = (spec, cells)
+            changed = True
+        if changed:
+            new_free = self._base_free & (cover == 0)
+            if not np.array_equal(new_free, self.plan.free):
+                self.plan.free[:] = new_free
+                self.plan_version += 1
+
+    # -- commands ----------------------------------------------------------------------------
+    def _snapshot(self) -> dict:
+        return {
+            "mode": self._mode.copy(), "run": self._run.copy(), "factor": self._factor.copy(),
+            "heading_target": self._heading_target.copy(), "selected": self._selected.copy(),
+            "arrived": self._arrived.copy(),
+            "play_left": self._play_left.copy(), "goal": list(self._goal),
+            "goal_key": list(self._goal_key), "active_key": list(self._active_key),
+            "play": list(self._play), "status": list(self._status),
+            "added": list(self.added_obstacles), "removed": set(self.removed_obstacles),
+            "n": len(self._names)}
+
+    def _restore(self, snap: dict) -> None:
+        n = snap["n"]
+        self._mode[:n] = snap["mode"]
+        self._run[:n] = snap["run"]
+        self._factor[:n] = snap["factor"]
+        self._heading_target[:n] = snap["heading_target"]
+        self._selected[:n] = snap["selected"]
+        self._arrived[:n] = snap["arrived"]
+        self._play_left[:n] = snap["play_left"]
+        for name in ("goal", "goal_key", "active_key", "play", "status"):
+            getattr(self, "_" + name)[:n] = snap[name]
+        self.added_obstacles = snap["added"]
+        self.removed_obstacles = snap["removed"]
+        self._fallback_version[:n] = [-1] * n
+        self._stall[:n] = 0
+        self._best[:n] = np.inf
+        self._sync_obstacles()
+
+    def apply(self, command: dict) -> str:
+        """Execute one command dict (shapes in :mod:`voice_anim.commands`) for the selected
+        characters and return a human-readable message. Raises PlannerError on an unknown or
+        invalid command (bad character number, unknown target name...)."""
+        cmd = validate_command(command)
+        action = cmd["action"]
+        if action == "undo":
+            if not self._undo:
+                return "nothing to undo"
+            label, snap = self._undo.pop()
+            self._restore(snap)
+            return f"undid: {label}"
+        snap = self._snapshot()
+        message = self._execute(cmd)
+        self._undo.append((describe(cmd), snap))
+        del self._undo[:-100]
+        return message
+
+    def _who(self) -> np.ndarray:
+        return np.nonzero(self._selected)[0]
+
+    def _label(self, idx) -> str:
+        if len(idx) == 0:
+            return "no character selected"
+        return ", ".join(f"{self._names[i]} ({i + 1})" for i in idx)
+
+    def _set_goal(self, i: int, goal: str | None, key: tuple | None) -> None:
+        self._goal[i] = goal
+        self._goal_key[i] = key
+        self._active_key[i] = key
+        self._fallback_version[i] = -1
+        self._best[i] = np.inf
+        self._stall[i] = 0
+        self._arrived[i] = False
+
+    def _execute(self, cmd: dict) -> str:
+        action = cmd["action"]
+        cfg = self.config
+        n = len(self._names)
+        if action == "select":
+            c = cmd["character"]
+            if c == "all":
+                self._selected[:] = True
+                return f"selected all {n} characters"
+            if c > n:
+                raise PlannerError(f"select character {c}: there are only {n} characters")
+            self._selected[:] = False
+            self._selected[c - 1] = True
+            return f"selected {self._label([c - 1])}"
+        if action == "add_obstacle":
+            xy = self.obstacle_spawn_point(cmd.get("at", "front"), cmd.get("cursor"))
+            self._added_count += 1
+            sel = self._who()
+            angle = float(self._heading[sel[0]]) if len(sel) and cmd.get("at") != "cursor" else 0.0
+            spec = ObstacleSpec(f"Obstacle.cmd.{self._added_count:03d}", xy,
+                                tuple(cfg.obstacle_size), angle)
+            self.added_obstacles.append(spec)
+            self._sync_obstacles()
+            return f"added obstacle {spec.name} at ({xy[0]:.2f}, {xy[1]:.2f})"
+        if action == "remove_obstacle":
+            if self.added_obstacles:
+                spec = self.added_obstacles.pop()
+                self._sync_obstacles()
+                return f"removed obstacle {spec.name}"
+            live = [ob for ob in self.scene_obstacles if ob.name not in self.removed_obstacles]
+            if not live:
+                return "no obstacle to remove"
+            sel = self._who()
+            ref = self._pos[sel].mean(axis=0) if len(sel) else (
+                self._pos.mean(axis=0) if n else np.zeros(2))
+            best = min(live, key=lambda ob: math.hypot(ob.center[0] - ref[0],
+                                                       ob.center[1] - ref[1]))
+            self.removed_obstacles.add(best.name)
+            self._sync_obstacles()
+            return f"removed obstacle {best.name} (nearest to the selection)"
+        idx = self._who()
+        if len(idx) == 0:
+            return "no character selected"
+        who = self._label(idx)
+        if action in ("walk", "run"):
+            self._run[idx] = action == "run"
+            for i in idx:
+                if self._mode[i] in (IDLE, PLAY):
+                    self._arrived[i] = False
+                    self._mode[i] = FREE
+                    self._play[i] = None
+                    self._heading_target[i] = self._heading[i]
+                    self._status[i] = "walking" if action == "walk" else "running"
+            return f"{who}: {'walking' if action == 'walk' else 'running'}"
+        if action == "stop":
+            self._mode[idx] = IDLE
+            self._heading_target[idx] = self._heading[idx]
+            for i in idx:
+                self._set_goal(i, None, None)
+                self._play[i] = None
+                self._status[i] = "stopped"
+            return f"{who}: stopped"
+        if action in ("faster", "slower"):
+            f = cfg.speed_factor_step if action == "faster" else 1.0 / cfg.speed_factor_step
+            self._factor[idx] = np.clip(self._factor[idx] * f, cfg.min_speed_factor,
+                                        cfg.max_speed_factor)
+            return f"{who}: speed x{float(self._factor[idx[0]]):.2f}"
+        if action == "turn":
+            delta = {"left": math.pi / 2, "right": -math.pi / 2, "around": math.pi}[
+                cmd["direction"]]
+            for i in idx:
+                self._heading_target[i] = float(_wrap(self._heading[i] + delta))
+                if self._mode[i] == GOAL:
+                    self._mode[i] = FREE  # manual steering overrides the goal
+                    self._set_goal(i, None, None)
+                elif self._mode[i] == PLAY:
+                    self._mode[i] = IDLE
+                    self._play[i] = None
+                self._status[i] = f"turning {cmd['direction']}"
+            return f"{who}: turning {cmd['direction']}"
+        if action == "go_to":
+            name = cmd["target"]
+            if name not in self.targets and name not in self._effective_obstacles():
+                known = sorted(self.targets) + sorted(self._effective_obstacles())
+                raise PlannerError(f'go to "{name}": no target or object of that name; known: '
+                                   + (", ".join(known) if known else "none (add an empty "
+                                      "named 'target')"))
+            for i in idx:
+                self._set_goal(i, name, ("target", name))
+                self._mode[i] = GOAL
+                self._play[i] = None
+                self._status[i] = f"going to {name}"
+            return f"{who}: going to {name}"
+        if action == "follow":
+            c = cmd["character"]
+            if c > n:
+                raise PlannerError(f"follow character {c}: there are only {n} characters")
+            followers = [i for i in idx if i != c - 1]
+            if not followers:
+                return f"character {c} cannot follow itself"
+            for i in followers:
+                self._set_goal(i, f"character {c}", ("follow", c - 1))
+                self._mode[i] = GOAL
+                self._play[i] = None
+                self._status[i] = f"following character {c}"
+            return f"{self._label(followers)}: following character {c}"
+        if action == "play":
+            clip = cmd["clip"]
+            dur = float(cfg.clip_durations.get(clip, cfg.default_clip_duration))
+            for i in idx:
+                self._mode[i] = PLAY
+                self._play[i] = clip
+                self._play_left[i] = dur
+                self._set_goal(i, None, None)
+                self._status[i] = f"playing {clip}"
+            return f"{who}: playing {clip}"
+        raise PlannerError(f"command {action!r} is not handled by the simulation")
+
+
+    # -- helpers -----------------------------------------------------------------------------
+    def _overlaps(self, xy: np.ndarray, exclude: int = -1) -> bool:
+        if not len(self._names):
+            return False
+        d = np.hypot(self._pos[:, 0] - xy[0], self._pos[:, 1] - xy[1])
+        if 0 <= exclude < len(d):
+            d[exclude] = np.inf
+        return bool((d < 2.0 * self.config.radius).any())
+
+    def _free_spot_near(self, xy: np.ndarray) -> np.ndarray:
+        r = self.config.radius
+        x0, y0, x1, y1 = self.grid.extent
+        reach = math.hypot(x1 - x0, y1 - y0)
+        for rad in np.arange(r, reach + r, 0.5 * r):
+            for a in np.linspace(0.0, 2 * math.pi, 16, endpoint=False):
+                p = np.array([xy[0] + rad * math.cos(a), xy[1] + rad * math.sin(a)])
+                if not (x0 <= p[0] <= x1 and y0 <= p[1] <= y1) or self._overlaps(p):
+                    continue
+                cx, cy = self.plan.world_to_cell(p)
+                if self.plan.free[cy, cx] or not self.plan.free.any():
+                    return p
+        return np.asarray(xy, dtype=np.float64)
+
+    def _free_cells(self) -> np.ndarray:
+        if self._free_cells_cache is None or self._free_cells_cache[0] != self.plan_version:
+            ys, xs = np.nonzero(self.plan.free)
+            self._free_cells_cache = (self.plan_version, np.stack([xs, ys], 1))
+        return self._free_cells_cache[1]
+
+    def _nearest_free(self, points: np.ndarray) -> np.ndarray | None:
+        """Nearest free planning cell (x, y) for each (m, 2) cell; None if no free cell."""
+        free = self._free_cells()
+        if len(free) == 0:
+            return None
+        out = np.empty((len(points), 2), dtype=np.int64)
+        for k, (x, y) in enumerate(points):
+            d2 = (free[:, 0] - x) ** 2 + (free[:, 1] - y) ** 2
+            out[k] = free[int(np.argmin(d2))]
+        return out
+
+    def _snap(self, cell: tuple[int, int]) -> tuple[int, int] | None:
+        if self.plan.free[cell[1], cell[0]]:
+            return cell
+        key = (cell, self.plan_version)
+        got = self._snap_cache.get(key, False)
+        if got is False:
+            near = self._nearest_free(np.array([cell]))
+            got = None if near is None else (int(near[0, 0]), int(near[0, 1]))
+            if len(self._snap_cache) > 256:
+                self._snap_cache.clear()
+            self._snap_cache[key] = got
+        return got
+
+    def _goal_point(self, key: tuple):
+        """World point and grid cell of a goal key, with a note on any bad input."""
+        plan = self.plan
+        kind = key[0]
+        note = ""
+        if kind == "target":
+            name = key[1]
+            if name in self.targets:
+                xy = self.targets[name]
+            else:
+                ob = self._effective_obstacles().get(name)
+                if ob is None:
+                    return None, None, f"target {name} no longer exists: stopped"
+                xy = ob.center
+        elif kind == "follow":
+            xy = tuple(self._pos[key[1]])
+        else:
+            xy = plan.cell_to_world(key[1])
+        x0, y0, x1, y1 = plan.extent
+        cxy = (min(max(xy[0], x0), x1), min(max(xy[1], y0), y1))
+        if abs(cxy[0] - xy[0]) > 1e-9 or abs(cxy[1] - xy[1]) > 1e-9:
+            note = "target outside the grid: going to the nearest grid point"
+        cell = plan.world_to_cell(cxy)
+        cell = (min(max(cell[0], 0), plan.width - 1), min(max(cell[1], 0), plan.height - 1))
+        snapped = self._snap(cell)
+        if snapped is None:
+            return None, None, "no free cell on the grid: standing still"
+        if snapped != cell:
+            note = "target inside an obstacle: going to the nearest free cell"
+            cxy = plan.cell_to_world(snapped)
+        return snapped, np.array(cxy, dtype=np.float64), note
+
+    def _field_for(self, key: tuple, cell: tuple[int, int]) -> DistanceField:
+        cfg = self.config
+        f = self._fields.get(key)
+        if f is None:
+            f = DistanceField(self.plan, [cell], max_step=cfg.max_step, max_slope=cfg.max_slope)
+            self._fields[key] = f
+            return f
+        g = f.goals
+        old = (int(g[0, 0]), int(g[0, 1])) if len(g) else None
+        # a followed character drags its field along only when it has moved a few cells,
+        # so a walking leader does not cost a full recompute every frame
+        slack = 2 if key[0] == "follow" else 0
+        if old is None or max(abs(old[0] - cell[0]), abs(old[1] - cell[1])) > slack \
+                or not self.plan.free[old[1], old[0]]:
+            f.set_goals([cell])
+        f.update()
+        return f
+
+    def _closest_reachable(self, start: tuple[int, int], goal: tuple[int, int]):
+        cfg = self.config
+        reach = DistanceField(self.plan, [start], max_step=cfg.max_step,
+                              max_slope=cfg.max_slope).distances
+        ys, xs = np.nonzero(np.isfinite(reach))
+        if len(xs) == 0:
+            return start
+        d2 = (xs - goal[0]) ** 2 + (ys - goal[1]) ** 2
+        k = np.lexsort((reach[ys, xs], d2))[0]
+        return (int(xs[k]), int(ys[k]))
+
+    def _visible(self, p0: np.ndarray, p1: np.ndarray, samples: int) -> np.ndarray:
+        """Straight segments p0 -> p1 (m, 2) stay on free planning cells."""
+        t = np.linspace(0.0, 1.0, samples)[None, :, None]
+        pts = p0[:, None, :] + t * (p1 - p0)[:, None, :]
+        cx, cy = self.plan.world_to_cells(pts.reshape(-1, 2))
+        return self.plan.free[cy, cx].reshape(len(p0), samples).all(axis=1)
+
+    def _waypoints(self, f: DistanceField, I: np.ndarray, cx, cy) -> np.ndarray:
+        """Look-ahead string pulling: the farthest of the cells 1, 2, 4, 8, 16 steps down the
+        field that is in straight line of sight (grid cells only in octant mode)."""
+        plan = self.plan
+        xs, ys = cx[I], cy[I]
+        pos = self._pos[I]
+        smooth = self.config.smoothing == "string_pull" and self.config.heading_mode == "smooth"
+        marks = (1, 2, 4, 8, 16) if smooth else (1,)
+        wx, wy = f.next_cells(xs, ys, 1)
+        best = np.stack([wx, wy], 1).astype(np.float64)
+        done = 1
+        for m in marks[1:]:
+            wx, wy = f.next_cells(wx, wy, m - done)
+            done = m
+            cand = np.stack([wx, wy], 1).astype(np.float64)
+            world = plan.origin + cand * plan.cell_size
+            vis = self._visible(pos, world, 2 * m + 1)
+            best[vis] = cand[vis]
+        return np.asarray(plan.origin) + best * plan.cell_size
+
+    # -- stepping ----------------------------------------------------------------------------
+    def step(self, dt: float) -> list[CharacterState]:
+        """Advance every character by ``dt`` seconds and return their states."""
+        n = len(self._names)
+        if n == 0:
+            return []
+        dt = float(dt)
+        if not dt > 0:
+            raise PlannerError(f"step(dt): dt must be positive seconds, got {dt}")
+        cfg = self.config
+        plan = self.plan
+        self.time += dt
+        self._sync_obstacles()
+        pos = self._pos
+        mode = self._mode
+        # finished play clips return to idle
+        play = mode == PLAY
+        if play.any():
+            self._play_left[play] -= dt
+            for i in np.nonzero(play & (self._play_left <= 0))[0]:
+                self._status[i] = f"idle (played {self._play[i]})"
+                self._play[i] = None
+                mode[i] = IDLE
+        cx, cy = plan.world_to_cells(pos)
+        free_here = plan.free[cy, cx]
+        desired = np.zeros((n, 2))
+        want = np.zeros(n)
+        base = np.where(self._run, cfg.run_speed, cfg.walk_speed) * self._factor
+        stop_at = np.full((n, 2), np.nan)  # don't overshoot these points this step
+        # -- goal seekers, grouped by goal so each field is shared ---------------------------
+        groups: dict[tuple, list[int]] = {}
+        for i in np.nonzero(mode == GOAL)[0]:
+            fv = self._fallback_version[i]
+            if fv != -1 and fv != self.plan_version:  # the map changed: try the real goal
+                self._active_key[i] = self._goal_key[i]
+                self._fallback_version[i] = -1
+            groups.setdefault(self._active_key[i], []).append(int(i))
+        for key in list(self._fields):
+            if key not in groups:
+                del self._fields[key]
+        for key, members in groups.items():
+            I = np.array(members)
+            cell, gpt, note = self._goal_point(key)
+            if cell is None:
+                for i in members:
+                    self._status[i] = note
+                    if key[0] == "target" and "no longer exists" in note:
+                        mode[i] = IDLE
+                continue
+            f = self._field_for(key, cell)
+            dist = f.distances[cy[I], cx[I]]
+            eu = np.hypot(gpt[0] - pos[I, 0], gpt[1] - pos[I, 1])
+            follow = key[0] == "follow"
+            arrived = eu <= (cfg.follow_distance if follow else cfg.arrive_distance)
+            if not follow:
+                # only one character fits on the goal point: the others settle around it,
+                # next to someone who already arrived and stands closer to the goal
+                gkey = self._goal_key[members[0]]
+                settled = np.array([j for j in range(n) if self._arrived[j]
+                                    and self._goal_key[j] == gkey], dtype=np.int64)
+                if len(settled):
+                    crowd = cfg.arrive_distance + 3.0 * cfg.radius * math.sqrt(len(settled) + 1)
+                    sd = np.hypot(pos[I, None, 0] - pos[None, settled, 0],
+                                  pos[I, None, 1] - pos[None, settled, 1])
+                    seu = np.hypot(gpt[0] - pos[settled, 0], gpt[1] - pos[settled, 1])
+                    touching = ((sd < 2.0 * cfg.radius + 0.3) & (seu[None, :] < eu[:, None])
+                                ).any(1)
+                    arrived |= touching & (eu <= crowd)
+            here = free_here[I]
+            for k in np.nonzero(arrived & here)[0]:
+                i = members[k]
+                if follow:
+                    self._status[i] = f"following {self._goal[i]} (close behind)"
+                    continue
+                mode[i] = IDLE
+                self._arrived[i] = True
+                self._heading_target[i] = self._heading[i]
+                if key[0] == "point":
+                    self._status[i] = (f"target unreachable: stopped at closest reachable cell "
+                                       f"{key[1]}")
+                else:
+                    self._status[i] = f"arrived at {self._goal[i]}" + (
+                        f" ({note})" if note else "")
+            for k in np.nonzero(~np.isfinite(dist) & here & ~arrived)[0]:
+                i = members[k]
+                fb = self._closest_reachable((int(cx[i]), int(cy[i])), cell)
+                self._active_key[i] = ("point", fb)
+                self._fallback_version[i] = self.plan_version
+                self._status[i] = f"target unreachable: going to the closest reachable cell {fb}"
+            go = np.isfinite(dist) & here & ~arrived
+            if not go.any():
+                continue
+            J = I[go]
+            wp = self._waypoints(f, J, cx, cy)
+            dj = dist[go]
+            # the last stretch aims at the goal point itself
+            near_goal = dj * plan.cell_size <= 16 * plan.cell_size
+            if near_goal.any():
+                vis = self._visible(pos[J[near_goal]], np.broadcast_to(gpt, (near_goal.sum(), 2)),
+                                    33)
+                sub = J[near_goal][vis]
+                wp[np.nonzero(near_goal)[0][vis]] = gpt
+                if not follow:
+                    stop_at[sub] = gpt
+            desired[J] = wp - pos[J]
+            want[J] = base[J]
+            # deadlock detection: no progress along the field for deadlock_steps steps
+            improved = dj < self._best[J] - 0.2
+            self._best[J] = np.where(improved, dj, self._best[J])
+            self._stall[J] = np.where(improved, 0, self._stall[J] + 1)
+            for i in J[self._stall[J] > cfg.deadlock_steps]:
+                self.deadlocks += 1
+                self._stall[i] = 0
+                self._best[i] = np.inf
+                self._side_left[i] = 1.0
+                self._side_sign[i] = -self._side_sign[i]
+                self._status[i] = "deadlock: side-stepping to let others pass"
+            for i in J:
+                if self._side_left[i] <= 0 and not self._status[i].startswith("target unreach"):
+                    self._status[i] = (f"following {self._goal[i]}" if follow
+                                       else f"going to {self._goal[i]}" + (
+                                           f" ({note})" if note else ""))
+        # -- free walkers: keep the heading, turn away from the safety border ----------------
+        Fw = np.nonzero((mode == FREE) & free_here)[0]
+        if len(Fw):
+            look = max(2.0 * plan.cell_size, cfg.radius + 0.5)
+            ht = self._heading_target[Fw]
+            offs = np.concatenate([[0.0], np.repeat(np.arange(1, 9) * (math.pi / 8), 2)
+                                   * np.tile([1.0, -1.0], 8)])
+            cand = ht[:, None] + offs[None, :]
+            px = pos[Fw, 0, None] + look * np.cos(cand)
+            py = pos[Fw, 1, None] + look * np.sin(cand)
+            x0, y0, x1, y1 = plan.extent
+            inside = (px >= x0) & (px <= x1) & (py >= y0) & (py <= y1)
+            qx, qy = plan.world_to_cells(np.stack([px, py], -1).reshape(-1, 2))
+            ok = inside & plan.free[qy, qx].reshape(px.shape)
+            first = np.argmax(ok, axis=1)
+            has = ok.any(axis=1)
+            for k, i in enumerate(Fw):
+                if not has[k]:
+                    mode[i] = IDLE
+                    self._status[i] = "boxed in by obstacles or the grid edge: stopped"
+                    continue
+                if first[k] != 0:
+                    self._heading_target[i] = float(_wrap(cand[k, first[k]]))
+                    self._status[i] = "walking; turned away from an obstacle"
+                th = self._heading_target[i]
+                desired[i] = (math.cos(th), math.sin(th))
+                want[i] = base[i]
+        # -- characters inside an obstacle or its safety border step out ---------------------
+        inside_ob = np.nonzero(~free_here & (mode != PLAY))[0]
+        if len(inside_ob):
+            near = self._nearest_free(np.stack([cx[inside_ob], cy[inside_ob]], 1))
+            for k, i in enumerate(inside_ob):
+                if near is None:
+                    self._status[i] = "no free cell on the grid: standing still"
+                    continue
+                target = np.asarray(plan.origin) + near[k] * plan.cell_size
+                desired[i] = target - pos[i]
+                want[i] = cfg.walk_speed
+                stop_at[i] = target
+                self._status[i] = "inside an obstacle or its safety border: stepping out"
+        # -- side-stepping after a deadlock --------------------------------------------------
+        side = self._side_left > 0
+        if side.any():
+            a = self._side_sign[side] * math.radians(75.0)
+            dx, dy = desired[side, 0], desired[side, 1]
+            desired[side, 0] = dx * np.cos(a) - dy * np.sin(a)
+            desired[side, 1] = dx * np.sin(a) + dy * np.cos(a)
+            self._side_left[side] -= dt
+        # -- local avoidance: keep right of whoever is ahead, yield to higher priority -------
+        norm = np.hypot(desired[:, 0], desired[:, 1])
+        has_dir = norm > 1e-9
+        u = np.zeros((n, 2))
+        u[has_dir] = desired[has_dir] / norm[has_dir, None]
+        r = cfg.radius
+        priority = np.arange(n, dtype=np.float64) + n * (self._side_left > 0)
+        if n > 1 and (want > 0).any():
+            rel = pos[None, :, :] - pos[:, None, :]  # rel[i, j] = pos_j - pos_i
+            dd = np.hypot(rel[..., 0], rel[..., 1])
+            np.fill_diagonal(dd, np.inf)
+            sense = 2.0 * r + 1.0
+            ahead = np.einsum("ijk,ik->ij", rel, u) > 0.0
+            near = (dd < sense) & ahead & (want > 0)[:, None]
+            if near.any():
+                w = np.where(near, (sense - dd) / sense, 0.0)
+                inv = np.where(near, 1.0 / np.maximum(dd, 1e-9), 0.0)
+                away = -np.einsum("ij,ijk->ik", w * inv, rel)
+                right = np.stack([u[:, 1], -u[:, 0]], 1) * w.sum(1)[:, None]
+                steer = 0.5 * away + 0.5 * right
+                v = u + 1.5 * steer
+                vn = np.hypot(v[:, 0], v[:, 1])
+                ok = (vn > 1e-9) & has_dir
+                u[ok] = v[ok] / vn[ok, None]
+                yield_to = near & (priority[None, :] < priority[:, None]) & (dd < 2 * r + 0.4)
+                gap = np.where(yield_to, np.clip((dd - 2 * r) / 0.4, 0.0, 1.0), 1.0).min(1)
+                want = want * gap
+        # -- heading: turn-rate limited; optional 45-degree octants ---------------------------
+        theta = np.where(has_dir, np.arctan2(u[:, 1], u[:, 0]), self._heading_target)
+        theta = np.where((mode == PLAY) & ~has_dir, self._heading, theta)
+        if cfg.heading_mode == "octant":
+            theta = np.round(theta / (math.pi / 4)) * (math.pi / 4)
+        err = _wrap(theta - self._heading)
+        turn = np.clip(err, -cfg.turn_rate * dt, cfg.turn_rate * dt)
+        heading = _wrap(self._heading + turn)
+        after = _wrap(theta - heading)
+        speed = want * np.clip(np.cos(after), 0.0, 1.0)
+        speed[np.abs(after) > math.pi / 2] = 0.0
+        step_len = speed * dt
+        lim = np.hypot(stop_at[:, 0] - pos[:, 0], stop_at[:, 1] - pos[:, 1])
+        capped = np.isfinite(lim)
+        step_len[capped] = np.minimum(step_len[capped], lim[capped])
+        move = np.stack([np.cos(heading), np.sin(heading)], 1) * step_len[:, None]
+        new = self._constrain(pos, pos + move, free_here)
+        new = self._no_overlap(pos, new, priority)
+        moved = np.hypot(new[:, 0] - pos[:, 0], new[:, 1] - pos[:, 1])
+        z = plan.height_at(new)
+        grade = np.where(moved > 1e-4, np.abs(z - self._z) / np.maximum(moved, 1e-9), 0.0)
+        self._pos = new
+        self._z = z
+        self._ang_speed = turn / dt
+        self._heading = heading
+        self._speed = moved / dt
+        self._grade = grade
+        clips, rates = choose_clips(self._speed, self._ang_speed, grade, self._run,
+                                    [self._play[i] if mode[i] == PLAY else None
+                                     for i in range(n)],
+                                    cfg.clip_speeds, cfg.turn_rate, cfg.uneven_threshold)
+        self._clips = clips
+        self._rates = rates
+        return self.states()
+
+    def _constrain(self, old: np.ndarray, new: np.ndarray, free_here: np.ndarray) -> np.ndarray:
+        """Keep moves on free planning cells, inside the grid and within the step/slope
+        limits; blocked moves slide along x or y, else stay."""
+        plan = self.plan
+        cfg = self.config
+        x0, y0, x1, y1 = plan.extent
+        new = np.stack([np.clip(new[:, 0], x0, x1), np.clip(new[:, 1], y0, y1)], 1)
+        ocx, ocy = plan.world_to_cells(old)
+        h_old = plan.heights[ocy, ocx]
+
+        def ok(p):
+            cx, cy = plan.world_to_cells(p)
+            good = plan.free[cy, cx] | ~free_here  # escaping characters may cross blocked cells
+            dh = np.abs(plan.heights[cy, cx] - h_old)
+            run = np.hypot(cx - ocx, cy - ocy) * plan.cell_size
+            same = (cx == ocx) & (cy == ocy)
+            terrain = same | ((dh <= cfg.max_step + 1e-9)
+                              & (dh <= cfg.max_slope * np.maximum(run, 1e-9) + 1e-9))
+            return good & terrain
+
+        good = ok(new)
+        if good.all():
+            return new
+        out = np.where(good[:, None], new, old)
+        bad = ~good
+        slide_x = np.stack([new[:, 0], old[:, 1]], 1)
+        gx = bad & ok(slide_x)
+        out[gx] = slide_x[gx]
+        bad &= ~gx
+        slide_y = np.stack([old[:, 0], new[:, 1]], 1)
+        gy = bad & ok(slide_y)
+        out[gy] = slide_y[gy]
+        return out
+
+    def _no_overlap(self, old: np.ndarray, new: np.ndarray, priority: np.ndarray) -> np.ndarray:
+        """Hard constraint: no two discs overlap after the step. Of each overlapping pair the
+        lower-priority mover goes back to where it was (the old positions never overlap)."""
+        n = len(new)
+        if n < 2:
+            return new
+        lim2 = (2.0 * self.config.radius) ** 2 - 1e-9
+        new = new.copy()
+        iu, ju = np.triu_indices(n, 1)
+        for _ in range(n + 1):
+            dx = new[iu, 0] - new[ju, 0]
+            dy = new[iu, 1] - new[ju, 1]
+            hit = dx * dx + dy * dy < lim2
+            if not hit.any():
+                return new
+            a, b = iu[hit], ju[hit]
+            moved = np.any(new != old, axis=1)
+            # the lower-priority (larger value) one yields, unless it did not move
+            victim = np.where(priority[a] > priority[b], a, b)
+            other = np.where(victim == a, b, a)
+            victim = np.where(moved[victim], victim, other)
+            if not moved[victim].any():
+                break  # only pairs that already overlapped before the step remain
+            new[victim] = old[victim]
+        # pairs overlapping before the step (e.g. a character added on top of another) are
+        # pushed apart symmetrically
+        dx = new[iu, 0] - new[ju, 0]
+        dy = new[iu, 1] - new[ju, 1]
+        d = np.hypot(dx, dy)
+        hit = d * d < lim2
+        if hit.any():
+            need = 2.0 * self.config.radius - d[hit] + 1e-6
+            ux = np.where(d[hit] > 1e-9, dx[hit] / np.maximum(d[hit], 1e-9), 1.0)
+            uy = np.where(d[hit] > 1e-9, dy[hit] / np.maximum(d[hit], 1e-9), 0.0)
+            np.add.at(new[:, 0], iu[hit], 0.5 * need * ux)
+            np.add.at(new[:, 1], iu[hit], 0.5 * need * uy)
+            np.add.at(new[:, 0], ju[hit], -0.5 * need * ux)
+            np.add.at(new[:, 1], ju[hit], -0.5 * need * uy)
+        return new
+
+
+def _same_box(a: ObstacleSpec, b: ObstacleSpec) -> bool:
+    return (abs(a.center[0] - b.center[0]) < 1e-6 and abs(a.center[1] - b.center[1]) < 1e-6
+            and abs(a.size[0] - b.size[0]) < 1e-6 and abs(a.size[1] - b.size[1]) < 1e-6
+            and abs(_wrap(a.angle - b.angle)) < 1e-6)

@@ -223,6 +223,25 @@ def source_skeleton(motion, mapping: Mapping, rig: Rig = RIG, rest: str = "auto"
             raise ValueError(f"rest must be 'auto', 'first_frame' or 'bind', not {rest!r}")
         rest_used = rest
     rh, rt, rq = cand[rest_used]
+    # End bones (head, hands, feet) have arbitrary tails (End Sites, toes, fingers): their
+    # direction is taken rest-aligned, i.e. the rig's rest relation to the parent bone, carried
+    # by the source joint's rotation from its rest: d(t) = S(t) S_rest^-1 e*, with
+    # e* = Q(G p_rig -> p_src) G e_rig.
+    rt = rt.copy()
+    g = _facing_rotation(rh, rig)
+    ri = {n: k for k, n in enumerate(rig.names)}
+    for name in END_JOINTS:
+        j = ri[name]
+        p = int(rig.parents[j])
+        p_src = rt[p] - rh[p]
+        p_rig = rig.tails[p] - rig.heads[p]
+        e_rig = rig.tails[j] - rig.heads[j]
+        e_star = rot.qrot(rot.qbetween(rot.qrot(g, p_rig), p_src), rot.qrot(g, e_rig))
+        length = max(np.linalg.norm(rt[j] - rh[j]), 1e-6)
+        e_star = e_star / np.linalg.norm(e_star) * length
+        rt[j] = rh[j] + e_star
+        delta = rot.qmul(rotations[:, j], rot.qconj(rq[j]))
+        tails[:, j] = heads[:, j] + rot.qrot(delta, e_star)
     i = {k: rig.names.index(k) for k in rig.names}
     leg = []
     for s in ("Left", "Right"):
@@ -467,7 +486,7 @@ def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
     if opts.ground:
         sole = np.minimum(heads[:, feet, 1] - ankle_rest, tails[:, feet, 1] - toe_rest)  # (F,2)
         if contacts.any():
-            offset = -float(np.median(sole[contacts]))
+            offset = -float(np.percentile(sole[contacts], 20))
         else:
             offset = -float(np.percentile(sole.min(axis=1), 5))
         root = root + np.array([0.0, offset, 0.0])

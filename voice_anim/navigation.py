@@ -137,6 +137,8 @@ class Simulation:
         self.targets: dict[str, tuple[float, float]] = {}
         self.cursor_xy: tuple[float, float] | None = None
         self._fields: dict[tuple, DistanceField] = {}
+        self._field_version: dict[tuple, int] = {}
+        self._pair_cache = None
         self._free_cells_cache: tuple[int, np.ndarray] | None = None
         self._snap_cache: dict = {}
         self._undo: list[tuple[str, dict]] = []
@@ -565,6 +567,7 @@ class Simulation:
         return out
 
     def _snap(self, cell: tuple[int, int]) -> tuple[int, int] | None:
+        """The cell itself if free, else the nearest free planning cell (None: no free cell)."""
         if self.plan.free[cell[1], cell[0]]:
             return cell
         key = (cell, self.plan_version)
@@ -615,16 +618,20 @@ class Simulation:
         if f is None:
             f = DistanceField(self.plan, [cell], max_step=cfg.max_step, max_slope=cfg.max_slope)
             self._fields[key] = f
+            self._field_version[key] = self.plan_version
             return f
         g = f.goals
         old = (int(g[0, 0]), int(g[0, 1])) if len(g) else None
         # a followed character drags its field along only when it has moved a few cells,
         # so a walking leader does not cost a full recompute every frame
         slack = 2 if key[0] == "follow" else 0
-        if old is None or max(abs(old[0] - cell[0]), abs(old[1] - cell[1])) > slack \
-                or not self.plan.free[old[1], old[0]]:
+        moved = (old is None or max(abs(old[0] - cell[0]), abs(old[1] - cell[1])) > slack
+                 or not self.plan.free[old[1], old[0]])
+        if moved:
             f.set_goals([cell])
-        f.update()
+        if moved or self._field_version.get(key) != self.plan_version:
+            f.update()
+            self._field_version[key] = self.plan_version
         return f
 
     def _closest_reachable(self, start: tuple[int, int], goal: tuple[int, int]):
@@ -723,8 +730,8 @@ class Simulation:
                 # only one character fits on the goal point: the others settle around it,
                 # next to someone who already arrived and stands closer to the goal
                 gkey = self._goal_key[members[0]]
-                settled = np.array([j for j in range(n) if self._arrived[j]
-                                    and self._goal_key[j] == gkey], dtype=np.int64)
+                settled = np.array([j for j in np.nonzero(self._arrived)[0]
+                                    if self._goal_key[j] == gkey], dtype=np.int64)
                 if len(settled):
                     crowd = cfg.arrive_distance + 3.0 * cfg.radius * math.sqrt(len(settled) + 1)
                     sd = np.hypot(pos[I, None, 0] - pos[None, settled, 0],
@@ -782,11 +789,11 @@ class Simulation:
                 self._side_left[i] = 1.0
                 self._side_sign[i] = -self._side_sign[i]
                 self._status[i] = "deadlock: side-stepping to let others pass"
-            for i in J:
-                if self._side_left[i] <= 0 and not self._status[i].startswith("target unreach"):
-                    self._status[i] = (f"following {self._goal[i]}" if follow
-                                       else f"going to {self._goal[i]}" + (
-                                           f" ({note})" if note else ""))
+            if key[0] != "point":
+                msg = (f"following {self._goal[J[0]]}" if follow
+                       else f"going to {self._goal[J[0]]}" + (f" ({note})" if note else ""))
+                for i in J[self._side_left[J] <= 0]:
+                    self._status[i] = msg
         # -- free walkers: keep the heading, turn away from the safety border ----------------
         Fw = np.nonzero((mode == FREE) & free_here)[0]
         if len(Fw):
@@ -817,12 +824,12 @@ class Simulation:
         # -- characters inside an obstacle or its safety border step out ---------------------
         inside_ob = np.nonzero(~free_here & (mode != PLAY))[0]
         if len(inside_ob):
-            near = self._nearest_free(np.stack([cx[inside_ob], cy[inside_ob]], 1))
-            for k, i in enumerate(inside_ob):
+            for i in inside_ob:
+                near = self._snap((int(cx[i]), int(cy[i])))
                 if near is None:
                     self._status[i] = "no free cell on the grid: standing still"
                     continue
-                target = np.asarray(plan.origin) + near[k] * plan.cell_size
+                target = np.asarray(plan.origin) + np.asarray(near) * plan.cell_size
                 desired[i] = target - pos[i]
                 want[i] = cfg.walk_speed
                 stop_at[i] = target
@@ -842,26 +849,34 @@ class Simulation:
         u[has_dir] = desired[has_dir] / norm[has_dir, None]
         r = cfg.radius
         priority = np.arange(n, dtype=np.float64) + n * (self._side_left > 0)
-        if n > 1 and (want > 0).any():
-            rel = pos[None, :, :] - pos[:, None, :]  # rel[i, j] = pos_j - pos_i
-            dd = np.hypot(rel[..., 0], rel[..., 1])
-            np.fill_diagonal(dd, np.inf)
-            sense = 2.0 * r + 1.0
-            ahead = np.einsum("ijk,ik->ij", rel, u) > 0.0
-            near = (dd < sense) & ahead & (want > 0)[:, None]
+        sense = 2.0 * r + 1.0
+        max_move = float(want.max(initial=0.0)) * dt
+        pa, pb, prel, pdist = self._close_pairs(pos, max(sense, 2.0 * r + 2.0 * max_move + 0.1))
+        if len(pa) and (want > 0).any():
+            # directed pairs src -> dst, rel = pos[dst] - pos[src]
+            src = np.concatenate([pa, pb])
+            dst = np.concatenate([pb, pa])
+            rel = np.concatenate([prel, -prel])
+            dist = np.concatenate([pdist, pdist])
+            ahead = (rel[:, 0] * u[src, 0] + rel[:, 1] * u[src, 1]) > 0.0
+            near = (dist < sense) & ahead & (want[src] > 0)
             if near.any():
-                w = np.where(near, (sense - dd) / sense, 0.0)
-                inv = np.where(near, 1.0 / np.maximum(dd, 1e-9), 0.0)
-                away = -np.einsum("ij,ijk->ik", w * inv, rel)
-                right = np.stack([u[:, 1], -u[:, 0]], 1) * w.sum(1)[:, None]
-                steer = 0.5 * away + 0.5 * right
-                v = u + 1.5 * steer
+                src, dst, rel, dist = src[near], dst[near], rel[near], dist[near]
+                w = (sense - dist) / sense
+                k = w / np.maximum(dist, 1e-9)
+                wsum = np.bincount(src, weights=w, minlength=n)
+                away = -np.stack([np.bincount(src, weights=k * rel[:, 0], minlength=n),
+                                  np.bincount(src, weights=k * rel[:, 1], minlength=n)], 1)
+                right = np.stack([u[:, 1], -u[:, 0]], 1) * wsum[:, None]
+                v = u + 1.5 * (0.5 * away + 0.5 * right)
                 vn = np.hypot(v[:, 0], v[:, 1])
                 ok = (vn > 1e-9) & has_dir
                 u[ok] = v[ok] / vn[ok, None]
-                yield_to = near & (priority[None, :] < priority[:, None]) & (dd < 2 * r + 0.4)
-                gap = np.where(yield_to, np.clip((dd - 2 * r) / 0.4, 0.0, 1.0), 1.0).min(1)
-                want = want * gap
+                yl = (priority[dst] < priority[src]) & (dist < 2 * r + 0.4)
+                if yl.any():
+                    gap = np.ones(n)
+                    np.minimum.at(gap, src[yl], np.clip((dist[yl] - 2 * r) / 0.4, 0.0, 1.0))
+                    want = want * gap
         # -- heading: turn-rate limited; optional 45-degree octants ---------------------------
         theta = np.where(has_dir, np.arctan2(u[:, 1], u[:, 0]), self._heading_target)
         theta = np.where((mode == PLAY) & ~has_dir, self._heading, theta)
@@ -879,7 +894,7 @@ class Simulation:
         step_len[capped] = np.minimum(step_len[capped], lim[capped])
         move = np.stack([np.cos(heading), np.sin(heading)], 1) * step_len[:, None]
         new = self._constrain(pos, pos + move, free_here)
-        new = self._no_overlap(pos, new, priority)
+        new = self._no_overlap(pos, new, priority, pa, pb)
         moved = np.hypot(new[:, 0] - pos[:, 0], new[:, 1] - pos[:, 1])
         z = plan.height_at(new)
         grade = np.where(moved > 1e-4, np.abs(z - self._z) / np.maximum(moved, 1e-9), 0.0)
@@ -931,15 +946,33 @@ class Simulation:
         out[gy] = slide_y[gy]
         return out
 
-    def _no_overlap(self, old: np.ndarray, new: np.ndarray, priority: np.ndarray) -> np.ndarray:
-        """Hard constraint: no two discs overlap after the step. Of each overlapping pair the
-        lower-priority mover goes back to where it was (the old positions never overlap)."""
-        n = len(new)
+    def _close_pairs(self, pos: np.ndarray, reach: float):
+        """Pairs (a < b) of characters closer than ``reach``: indices, pos[b] - pos[a], dist.
+        Sorting along x keeps this far below n^2 work for spread-out crowds."""
+        n = len(pos)
         if n < 2:
+            e = np.zeros(0, dtype=np.int64)
+            return e, e, np.zeros((0, 2)), np.zeros(0)
+        if self._pair_cache is None or self._pair_cache[0] != n:
+            self._pair_cache = (n, np.triu_indices(n, 1))
+        iu, ju = self._pair_cache[1]
+        rel = pos[ju] - pos[iu]
+        close = (np.abs(rel[:, 0]) < reach) & (np.abs(rel[:, 1]) < reach)
+        iu, ju, rel = iu[close], ju[close], rel[close]
+        dist = np.hypot(rel[:, 0], rel[:, 1])
+        keep = dist < reach
+        return iu[keep], ju[keep], rel[keep], dist[keep]
+
+    def _no_overlap(self, old: np.ndarray, new: np.ndarray, priority: np.ndarray,
+                    iu: np.ndarray, ju: np.ndarray) -> np.ndarray:
+        """Hard constraint: no two discs overlap after the step. Of each overlapping pair the
+        lower-priority mover goes back to where it was (the old positions never overlap).
+        ``iu, ju`` are all pairs that can touch after this step (from :meth:`_close_pairs`)."""
+        n = len(new)
+        if n < 2 or len(iu) == 0:
             return new
         lim2 = (2.0 * self.config.radius) ** 2 - 1e-9
         new = new.copy()
-        iu, ju = np.triu_indices(n, 1)
         for _ in range(n + 1):
             dx = new[iu, 0] - new[ju, 0]
             dy = new[iu, 1] - new[ju, 1]

@@ -266,6 +266,7 @@ class DistanceField:
         self._goal_mask = np.zeros((H + 2, W + 2), dtype=bool)  # requested goals
         self._skew_cache: dict = {}
         self._goals = self._check_goals(goals)
+        self._goals_dirty = False
         self._full_recompute()
 
     # -- public queries ----------------------------------------------------------------------
@@ -326,9 +327,9 @@ class DistanceField:
 
     # -- changes -----------------------------------------------------------------------------
     def set_goals(self, goals) -> None:
-        """Replace the goal cells (they may move); call :meth:`update` afterwards (it is also
-        called implicitly by the next query-free update)."""
+        """Replace the goal cells (they may move); call :meth:`update` afterwards."""
         self._goals = self._check_goals(goals)
+        self._goals_dirty = True
 
     def recompute(self) -> None:
         """Full recompute from scratch (the reference the incremental update must match)."""
@@ -341,19 +342,26 @@ class DistanceField:
         if (g.height, g.width) != self._shape:
             raise PlannerError("the grid was resized; build a new DistanceField")
         inner = (slice(1, -1), slice(1, -1))
-        changed = (self._free[inner] != g.free)
-        changed |= self._h[inner] != g.heights
-        changed |= self._e[inner] != g.cost
-        new_goal_mask = np.zeros_like(self._goal_mask)
-        if len(self._goals):
-            new_goal_mask[self._goals[:, 1] + 1, self._goals[:, 0] + 1] = True
-        goal_diff = new_goal_mask != self._goal_mask
-        ys, xs = np.nonzero(changed)
-        gys, gxs = np.nonzero(goal_diff[1:-1, 1:-1])
         st = self.stats
         st.full = False
         st.touched = st.invalidated = st.changed = st.sweeps = st.expansions = 0
         st.updates += 1
+        same_grid = (np.array_equal(self._free[inner], g.free)
+                     and np.array_equal(self._h[inner], g.heights)
+                     and np.array_equal(self._e[inner], g.cost))
+        if same_grid and not self._goals_dirty:
+            return st
+        changed = (self._free[inner] != g.free)
+        if not same_grid:
+            changed |= self._h[inner] != g.heights
+            changed |= self._e[inner] != g.cost
+        new_goal_mask = np.zeros_like(self._goal_mask)
+        if len(self._goals):
+            new_goal_mask[self._goals[:, 1] + 1, self._goals[:, 0] + 1] = True
+        self._goals_dirty = False
+        goal_diff = new_goal_mask != self._goal_mask
+        ys, xs = np.nonzero(changed)
+        gys, gxs = np.nonzero(goal_diff[1:-1, 1:-1])
         if len(ys) == 0 and len(gys) == 0:
             return st
         if len(ys) > 0.25 * H * W:

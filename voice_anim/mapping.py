@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import rotations as rot
 from .errors import MappingError
 from .rig import JOINT_NAMES
 
@@ -228,14 +229,31 @@ def _path(parents, a, b) -> list[int]:
     return chain[::-1]
 
 
-def _limb_pair(chain: list[int], pos) -> tuple[int, int, int] | None:
-    """(upper, lower, end) joints: the two longest consecutive segments along the chain."""
-    pts = pos[chain]
-    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    if len(seg) < 2:
+def _limb_pair(chain: list[int], pos, samples=None) -> tuple[int, int, int] | None:
+    """(upper, lower, end) joints of a limb chain: the middle one is the joint that bends the
+    most over the clip (elbow/knee); without motion, the two longest consecutive segments."""
+    # collapse joints sitting on the same point (zero-length segments), keep the first
+    keep = [chain[0]]
+    for k in chain[1:]:
+        if np.linalg.norm(pos[k] - pos[keep[-1]]) > 1e-6:
+            keep.append(k)
+    if len(keep) < 3:
         return None
+    if samples is not None and samples.shape[0] >= 3:
+        pts = samples[:, keep]  # (S, n, 3)
+        a = pts[:, 1:-1] - pts[:, :-2]
+        b = pts[:, 2:] - pts[:, 1:-1]
+        cos = np.sum(a * b, -1) / np.maximum(np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1), 1e-12)
+        spread = np.degrees(np.arccos(np.clip(cos, -1, 1))).std(axis=0)
+        seg = np.linalg.norm(np.diff(pos[keep], axis=0), axis=1)
+        # ignore tiny segments (fingers, toes) as the bending joint's neighbours
+        long_enough = (seg[:-1] > 0.25 * seg.max()) & (seg[1:] > 0.25 * seg.max())
+        if np.any(long_enough) and spread[long_enough].max() > 5.0:
+            k = int(np.argmax(np.where(long_enough, spread, -1.0)))
+            return keep[k], keep[k + 1], keep[k + 2]
+    seg = np.linalg.norm(np.diff(pos[keep], axis=0), axis=1)
     k = int(np.argmax(seg[:-1] + seg[1:]))
-    return chain[k], chain[k + 1], chain[k + 2]
+    return keep[k], keep[k + 1], keep[k + 2]
 
 
 def topology_map(motion) -> Mapping:
@@ -244,10 +262,20 @@ def topology_map(motion) -> Mapping:
     parents = motion.parents
     J = len(names)
     pos = _pose_positions(motion)
+    wq0 = None
+    if motion.n_frames:
+        # the first frame is more telling than the OFFSET pose (some files keep everything in
+        # position channels, or rest lying down)
+        wq0, wp0 = motion.subset_frames([0]).world_transforms()
+        wq0, pos = wq0[0], wp0[0]
+    samples = None
+    if motion.n_frames >= 3:
+        sel = np.unique(np.linspace(0, motion.n_frames - 1, min(motion.n_frames, 120)).astype(int))
+        samples = motion.subset_frames(sel).world_positions()
     ends = pos.copy()
     for i, j in enumerate(motion.joints):
         if j.end_site is not None:
-            ends[i] = pos[i] + j.end_site
+            ends[i] = pos[i] + (j.end_site if wq0 is None else rot.qrot(wq0[i], j.end_site))
     children = [[] for _ in range(J)]
     for i, p in enumerate(parents):
         if p >= 0:
@@ -295,7 +323,7 @@ def topology_map(motion) -> Mapping:
     for c, leaves, d, far in down:
         lowest = leaves[int(np.argmin(d[:, 1]))]
         chain = _path(parents, hips, lowest)[1:]
-        pair = _limb_pair(chain, pos)
+        pair = _limb_pair(chain, pos, samples)
         if pair is None:
             raise MappingError(f"{fname}: the leg from {names[c]!r} has fewer than two segments")
         legs.append(pair)
@@ -312,17 +340,16 @@ def topology_map(motion) -> Mapping:
             if ch in head_path:
                 continue
             lv, pts = subtree_reach(ch)
-            dd = pts - pos[k]
-            lateral = np.abs(dd[:, 0]).max()
-            if lateral > 0.15 * height:
-                far_leaf = lv[int(np.argmax(np.abs(dd[:, 0])))]
-                side.append((ch, far_leaf, dd[:, 0][int(np.argmax(np.abs(dd[:, 0])))]))
+            reach = np.linalg.norm(pts - pos[k], axis=1)
+            if reach.max() > 0.2 * height:
+                far_leaf = lv[int(np.argmax(reach))]
+                side.append((ch, far_leaf, float(reach.max())))
         if len(side) >= 2:
             chest = k
             side = sorted(side, key=lambda s: -abs(s[2]))[:2]
             for ch, leaf, _ in side:
                 chain = _path(parents, k, leaf)[1:]
-                pair = _limb_pair(chain, pos)
+                pair = _limb_pair(chain, pos, samples)
                 if pair is None:
                     raise MappingError(f"{fname}: the arm from {names[ch]!r} has fewer than two segments")
                 arms.append(pair)
@@ -354,8 +381,8 @@ def topology_map(motion) -> Mapping:
     if np.linalg.norm(fwd) < 1e-9:
         fwd = np.array([0.0, 0.0, 1.0])
     left_dir = np.cross([0.0, 1.0, 0.0], fwd)
-    legs.sort(key=lambda pr: -float(pos[pr[0]] @ left_dir))
-    arms.sort(key=lambda pr: -float(pos[pr[0]] @ left_dir))
+    legs.sort(key=lambda pr: -float(pos[list(pr)].mean(0) @ left_dir))
+    arms.sort(key=lambda pr: -float(pos[list(pr)].mean(0) @ left_dir))
     j = {"Hip": hips, "Trunk_comp": trunk, "Neck": neck, "Head_comp": head}
     for side, leg, arm in zip(("Left", "Right"), legs, arms):
         j[f"{side}_Thigh"], j[f"{side}_Shin"], j[f"{side}_Foot"] = leg

@@ -1,0 +1,136 @@
+"""BVH reader/writer/normalize on real corpus files and hand-written edge cases."""
+import sys
+
+import numpy as np
+import pytest
+
+from voice_anim import bvh, rotations as rot
+from voice_anim.errors import BVHError
+
+MOCAP = "/work/shared/mocap"
+
+SMALL = """HIERARCHY
+ROOT Hips
+{
+\tOFFSET 0 0 0
+\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+\tJOINT Chest
+\t{
+\t\tOFFSET 0 10 0
+\t\tCHANNELS 6 Xposition Yposition Zposition Xrotation Yrotation Zrotation
+\t\tEnd Site
+\t\t{
+\t\t\tOFFSET 0 5 0
+\t\t}
+\t}
+}
+MOTION
+Frames: 3
+Frame Time: .0083333
+0 90 0 90 0 0 0 10 0 0 0 0
+1 90 0 0 0 0 0 10 0 0 0 0
+2 90 0 0 0 0 0 10 0 .5 0 0
+"""
+
+
+def test_core_imports_without_bpy():
+    import importlib
+    import subprocess
+    code = ("import sys; sys.modules['bpy'] = None\n"
+            "import voice_anim.bvh, voice_anim.retarget, voice_anim.mapping, voice_anim.metrics, "
+            "voice_anim.cli_retarget, voice_anim.ik, voice_anim.contacts")
+    subprocess.run([sys.executable, "-c", code], check=True, cwd="/work/main")
+
+
+def test_small_text_crlf_tabs_leading_dot():
+    m = bvh.read_bvh(SMALL.replace("\n", "\r\n"))
+    assert m.names == ["Hips", "Chest"]
+    assert m.n_frames == 3 and abs(m.frame_time - 0.0083333) < 1e-12
+    assert m.joints[1].end_site is not None and m.joints[1].end_site[1] == 5
+    wp = m.world_positions()
+    # frame 0: root rotated 90 deg about Z, chest offset (0,10,0) -> (-10, 0, 0) from root
+    assert np.allclose(wp[0, 1], [-10, 90, 0], atol=1e-9)
+    # position channels on a non-root joint carry the full local translation
+    assert np.allclose(m.local_positions()[2, 1], [0, 10, 0])
+
+
+def test_frame_count_mismatch_warns():
+    text = SMALL.replace("Frames: 3", "Frames: 5")
+    m = bvh.read_bvh(text)
+    assert m.n_frames == 3
+    assert any("declares 5 frames" in w for w in m.warnings)
+
+
+def test_truncated_last_frame_is_dropped_with_warning():
+    text = SMALL.rstrip("\n")[:-6] + "\n"
+    m = bvh.read_bvh(text)
+    assert m.n_frames == 2
+    assert any("truncated" in w for w in m.warnings)
+
+
+@pytest.mark.parametrize("bad, line", [
+    (SMALL.replace("OFFSET 0 10 0", "OFFSET 0 ten 0"), 8),
+    (SMALL.replace("CHANNELS 6 Xposition Yposition Zposition Xrotation", "CHANNELS 6 Xposition Yposition Zposition Wrotation"), 9),
+    (SMALL.replace("1 90 0 0", "1 9x0 0 0"), 20),
+    (SMALL.replace("\t}\n}\nMOTION", "\t}\nMOTION"), 15),
+])
+def test_malformed_raises_with_line(bad, line):
+    with pytest.raises(BVHError) as ei:
+        bvh.read_bvh(bad, path="bad.bvh")
+    assert ei.value.line == line, str(ei.value)
+    assert "bad.bvh" in str(ei.value)
+
+
+def test_not_a_bvh():
+    with pytest.raises(BVHError):
+        bvh.read_bvh("hello world\n")
+    with pytest.raises(BVHError):
+        bvh.read_bvh("/nonexistent/file.bvh")
+
+
+@pytest.mark.parametrize("rel, units, height", [
+    ("cmu/02_01.bvh", "cmu", (1.2, 1.9)),
+    ("cmu_3dsmax_friendly/scaled_131_01.bvh", "m", (1.1, 1.9)),
+    ("mixamo/Joe_Walk-In-Circle.bvh", "cm", (1.4, 2.1)),
+    ("bandai_namco/dataset-1_walk_normal_001.bvh", "cm", (1.2, 1.9)),
+    ("makehuman_mocapnet/gesture_leftkick.bvh", "cm", (1.3, 2.0)),
+])
+def test_real_files_normalize(rel, units, height):
+    m = bvh.read_bvh(f"{MOCAP}/{rel}")
+    n = bvh.normalize(m)
+    assert n.meta["source_units"] == units and n.meta["up"] == "Y"
+    wp = n.world_positions()
+    h = np.ptp(wp[n.n_frames // 2, :, 1])
+    assert height[0] < h < height[1]
+
+
+def test_z_up_is_converted():
+    m = bvh.normalize(bvh.read_bvh(f"{MOCAP}/cmu/02_01.bvh"))
+    # rotate the whole clip so it is Z-up, then normalize back
+    to_z = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])  # y -> z
+    q = rot.qfrom_matrix(to_z)
+    lq = m.local_rotations()
+    lq[:, 0] = rot.qmul(q, lq[:, 0])
+    rootpos = m.local_positions()[:, 0] @ to_z.T
+    zup = bvh.Motion.from_arrays(m.names, m.parents, m.offsets, lq, rootpos, m.frame_time)
+    back = bvh.normalize(zup, units="m")
+    assert back.meta["up"] == "Z"
+    assert np.allclose(back.world_positions(), m.world_positions(), atol=1e-6)
+
+
+def test_write_read_round_trip(tmp_path):
+    m = bvh.read_bvh(f"{MOCAP}/bandai_namco/dataset-1_run_normal_001.bvh")
+    out = tmp_path / "rt.bvh"
+    bvh.write_bvh(out, m)
+    m2 = bvh.read_bvh(str(out))
+    assert m2.names == m.names
+    assert np.allclose(m2.world_positions(), m.world_positions(), atol=1e-3)
+    assert not list(tmp_path.glob(".tmp-*"))
+
+
+def test_from_arrays_round_trip():
+    m = bvh.read_bvh(f"{MOCAP}/cmu/09_01.bvh")
+    lq = m.local_rotations()
+    re = bvh.Motion.from_arrays(m.names, m.parents, m.offsets, lq, m.local_positions()[:, 0],
+                                m.frame_time)
+    assert np.allclose(re.world_positions(), m.world_positions(), atol=1e-6)

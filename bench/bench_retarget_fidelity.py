@@ -1,0 +1,136 @@
+"""Fidelity benchmark: retarget EVERY humanoid BVH in /work/shared/mocap and print the metrics.
+
+    .venv/bin/python bench/bench_retarget_fidelity.py [--quick] [--mocap DIR]
+
+Per file: mean / p95 bone-direction error (deg), skating share of contact frames, penetration
+share of frames, root path ratio, satisfactory (issue 3 targets: <= 3 deg mean, <= 10 deg p95,
+<= 2 % skating, <= 1 % penetration, ratio 0.9-1.1), and the same metrics for an in-run NAIVE
+baseline (local rotations copied by name into the rig joints, no rest alignment, no direction
+correction, unscaled root, no IK). Also the time of parse + retarget + IK + BVH write, and the
+non-humanoid refusal (the crab). --quick runs one file per convention.
+"""
+from __future__ import annotations
+
+import argparse
+import glob
+import os
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+
+from voice_anim import bvh, contacts, rotations as rot  # noqa: E402
+from voice_anim.errors import MappingError  # noqa: E402
+from voice_anim.mapping import resolve_mapping  # noqa: E402
+from voice_anim.metrics import TARGETS, evaluate  # noqa: E402
+from voice_anim.retarget import (RetargetResult, _Solver, result_to_motion, retarget,  # noqa: E402
+                                 source_skeleton)
+from voice_anim.rig import RIG  # noqa: E402
+
+
+def naive(motion) -> tuple[RetargetResult, object, object]:
+    m = bvh.normalize(motion)
+    mp = resolve_mapping(m, "auto")
+    lq = m.local_rotations()
+    idx = {n: i for i, n in enumerate(m.names)}
+    solver = _Solver(RIG)
+    F = m.n_frames
+    world_q = np.empty((F, 16, 4))
+    local = np.empty((F, 16, 4))
+    for j, joint in enumerate(RIG.joints):
+        L = lq[:, idx[mp.joints[joint.name]]]
+        P = rot.qmul(rot.qmul(rot.qconj(solver.rest_q[j]), L), solver.rest_q[j])
+        e = rot.qto_euler(P, joint.rotation_order) * np.array([a in joint.dof for a in joint.rotation_order])
+        local[:, j] = rot.qfrom_euler(e, joint.rotation_order)
+        p = RIG.parents[j]
+        world_q[:, j] = solver.world_from_local(j, None if p < 0 else world_q[:, p], local[:, j])
+    src = source_skeleton(m, mp, RIG)
+    root = src.heads[:, 0]
+    heads, tails = solver.fk(root, world_q)
+    feet = [RIG.index("Left_Foot"), RIG.index("Right_Foot")]
+    c = contacts.detect_contacts(src.heads[:, feet], m.frame_time, src.body_height)
+    res = RetargetResult(RIG.names, m.frame_time, local, np.zeros((F, 16, 3)), root, heads, c, mp,
+                         {}, [], world_q, tails, motion.path, src.rest_used, 1.0)
+    res.metrics = evaluate(m, res, mp, source=src)
+    return res
+
+
+def humanoid_files(root: str, quick: bool) -> list[str]:
+    files = sorted(glob.glob(os.path.join(root, "*", "*.bvh")))
+    if quick:
+        seen, out = set(), []
+        for f in files:
+            conv = os.path.basename(os.path.dirname(f))
+            if conv not in seen:
+                seen.add(conv)
+                out.append(f)
+        return out
+    return files
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--mocap", default="/work/shared/mocap")
+    args = ap.parse_args(argv)
+    files = humanoid_files(args.mocap, args.quick)
+    hdr = (f"{'file':44} {'frames':>6} {'ms':>6} | {'mean':>5} {'p95':>5} {'skate':>6} {'pen':>6} "
+           f"{'path':>5} {'ok':>3} | naive: {'mean':>5} {'p95':>5} {'skate':>6} {'pen':>6} {'path':>5} {'ok':>3}")
+    print(hdr)
+    print("-" * len(hdr))
+    rows, nrows, refused = [], [], []
+    tmp = tempfile.mkdtemp(prefix="bench_rt_")
+    for f in files:
+        rel = os.path.relpath(f, args.mocap)
+        t0 = time.perf_counter()
+        try:
+            motion = bvh.read_bvh(f)
+            res = retarget(motion)
+            bvh.write_bvh(os.path.join(tmp, "out.bvh"), result_to_motion(res))
+        except MappingError as exc:
+            refused.append((rel, str(exc)))
+            print(f"{rel:44} REFUSED: {str(exc)[:150]}...")
+            continue
+        ms = (time.perf_counter() - t0) * 1000
+        mt = res.metrics
+        nv = naive(motion).metrics
+        rows.append(mt)
+        nrows.append(nv)
+
+        def fmt(x):
+            return (f"{x['bone_dir_mean_deg']:5.2f} {x['bone_dir_p95_deg']:5.1f} {100 * x['skate_share']:5.1f}% "
+                    f"{100 * x['penetration_share']:5.1f}% {x['root_path_ratio']:5.2f} {'yes' if x['satisfactory'] else 'NO':>3}")
+        print(f"{rel[:44]:44} {mt['frames']:6d} {ms:6.0f} | {fmt(mt)} | naive: {fmt(nv)}")
+
+    def totals(rs, label):
+        if not rs:
+            return
+        frames = np.array([r["frames"] for r in rs], float)
+        cf = np.array([r["contact_frames"] for r in rs], float)
+        mean = np.average([r["bone_dir_mean_deg"] for r in rs], weights=frames)
+        p95w = np.max([r["bone_dir_p95_deg"] for r in rs])
+        skate = np.sum([r["skate_share"] * r["contact_frames"] for r in rs]) / max(cf.sum(), 1)
+        pen = np.average([r["penetration_share"] for r in rs], weights=frames)
+        ratios = [r["root_path_ratio"] for r in rs]
+        bad = sum(not r["satisfactory"] for r in rs)
+        print(f"{label:10} files {len(rs):3d}  frame-weighted mean {mean:5.2f} deg | worst file p95 "
+              f"{p95w:5.1f} deg | skating {100 * skate:5.2f}% of {int(cf.sum())} contact frames | "
+              f"penetration {100 * pen:5.2f}% | path ratio {min(ratios):.2f}-{max(ratios):.2f} | "
+              f"unsatisfactory {bad}")
+    print()
+    print("TOTALS (targets: mean <= %.0f deg, p95 <= %.0f deg, skate <= %.0f%%, penetration <= %.0f%%, ratio %.1f-%.1f)"
+          % (TARGETS["bone_dir_mean_deg"], TARGETS["bone_dir_p95_deg"], 100 * TARGETS["skate_share"],
+             100 * TARGETS["penetration_share"], *TARGETS["root_path_ratio"]))
+    totals(rows, "retarget")
+    totals(nrows, "naive")
+    print(f"refused (non-humanoid): {len(refused)}")
+    for rel, msg in refused:
+        print(f"  {rel}: {msg}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

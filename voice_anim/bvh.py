@@ -549,6 +549,9 @@ def write_bvh(path, motion: Motion, *, decimals: int = 6) -> str:
     try:
         with os.fdopen(fd, "w", newline="\n") as fh:
             fh.write(text)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the usual permissions
         os.replace(tmp, path)
     except BaseException:
         try:

@@ -649,8 +649,19 @@ class Simulation:
         """Straight segments p0 -> p1 (m, 2) stay on free planning cells."""
         t = np.linspace(0.0, 1.0, samples)[None, :, None]
         pts = p0[:, None, :] + t * (p1 - p0)[:, None, :]
-        cx, cy = self.plan.world_to_cells(pts.reshape(-1, 2))
-        return self.plan.free[cy, cx].reshape(len(p0), samples).all(axis=1)
+        plan, cfg = self.plan, self.config
+        cx, cy = plan.world_to_cells(pts.reshape(-1, 2))
+        ok = plan.free[cy, cx].reshape(len(p0), samples).all(axis=1)
+        # ...and never cross a height step or slope the planner treats as a wall
+        h = plan.heights[cy, cx].reshape(len(p0), samples)
+        dh = np.abs(np.diff(h, axis=1))
+        if dh.size and dh.max() > 0:
+            cx = cx.reshape(len(p0), samples)
+            cy = cy.reshape(len(p0), samples)
+            run = np.hypot(np.diff(cx, axis=1), np.diff(cy, axis=1)) * plan.cell_size
+            ok &= ((dh <= cfg.max_step + 1e-9)
+                   & (dh <= cfg.max_slope * np.maximum(run, plan.cell_size) + 1e-9)).all(1)
+        return ok
 
     def _waypoints(self, f: DistanceField, I: np.ndarray, cx, cy) -> np.ndarray:
         """Look-ahead string pulling: the farthest of the cells 1, 2, 4, 8, 16 steps down the
@@ -780,6 +791,8 @@ class Simulation:
             want[J] = base[J]
             # deadlock detection: no progress along the field for deadlock_steps steps
             improved = dj < self._best[J] - 0.2
+            if follow:  # the goal moves: progress is moving at all, not getting closer
+                improved = self._speed[J] > 0.3 * base[J]
             self._best[J] = np.where(improved, dj, self._best[J])
             self._stall[J] = np.where(improved, 0, self._stall[J] + 1)
             for i in J[self._stall[J] > cfg.deadlock_steps]:

@@ -59,6 +59,8 @@ class InputDevices:
             devices = list(speech.list_input_devices())
         except (ImportError, VoiceAnimError, OSError) as err:
             reason = str(err) or type(err).__name__
+        except Exception as err:  # shown to the user, so a broken listing never breaks the UI
+            reason = f"cannot list audio input devices: {err!r}"
         if not devices and not reason:
             reason = ("PortAudio found no audio input device: connect a microphone, then press "
                       "Refresh (or use the WAV File source, or type commands)")
@@ -71,11 +73,16 @@ class InputDevices:
             self.items = [('NONE', "No Input Device", reason)]
         return self.items
 
-    def enum_items(self, _prefs, _context):
+    def enum_items(self):
         return self.items if self.items is not None else self.refresh()
 
 
 input_devices = InputDevices()
+
+
+def _input_device_items(_prefs, _context):
+    # a plain function: EnumProperty refuses bound methods as item callbacks
+    return input_devices.enum_items()
 
 
 class VOICEANIM_AP_preferences(AddonPreferences):
@@ -90,7 +97,7 @@ class VOICEANIM_AP_preferences(AddonPreferences):
                                           "model downloaded by Download Speech Model, for English")
     input_device: EnumProperty(name="Input Device", description="Microphone to listen to "
                                "(listed by PortAudio through sounddevice)",
-                               items=input_devices.enum_items)
+                               items=_input_device_items)
     confidence_threshold: FloatProperty(name="Confidence Threshold", min=0.0, max=1.0, default=0.5,
                                         subtype='FACTOR',
                                         description="Utterances recognized with a lower confidence "

@@ -372,3 +372,4 @@ def test_corridor_deadlock_is_detected_and_resolved():
     run(sim, 900)
     states = sim.states()
     assert all(s.status.startswith("arrived") for s in states), [s.status for s in states]
+    assert sim.deadlocks >= 1  # they met head-on, noticed it, and one side-stepped

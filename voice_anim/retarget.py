@@ -263,6 +263,9 @@ def _bind_world(motion):
 
 
 # --------------------------------------------------------------------------- solving
+_TWIST_SLACK_DEG = 45.0  # how far the direction correction may move a 2-DOF joint's twist
+
+
 def _wrap(x):
     return (x + np.pi) % (2 * np.pi) - np.pi
 
@@ -270,6 +273,11 @@ def _wrap(x):
 def _limit(joint, axis: str, x: np.ndarray) -> np.ndarray:
     lo, hi = joint.limits.get(axis, (-180.0, 180.0))
     return np.clip(x, np.radians(lo), np.radians(hi))
+
+
+def _limit_excess(joint, axis: str, x: np.ndarray) -> np.ndarray:
+    lo, hi = joint.limits.get(axis, (-180.0, 180.0))
+    return np.maximum(np.radians(lo) - x, 0.0) + np.maximum(x - np.radians(hi), 0.0)
 
 
 def _best_first_angle(v: np.ndarray, second_axis: str, beta: np.ndarray) -> np.ndarray:
@@ -303,14 +311,43 @@ def _project(P: np.ndarray, joint, v_local: np.ndarray) -> np.ndarray:
     pos = {a: order.index(a) for a in order}
     v = v_local / np.maximum(np.linalg.norm(v_local, axis=-1, keepdims=True), 1e-12)
     if joint.dof == "XZ" and pos["X"] < pos["Z"]:
-        alpha = np.arcsin(np.clip(v[:, 2], -1, 1))
-        beta = np.arctan2(-v[:, 0], v[:, 1])
-        beta_c = _limit(joint, "Z", beta)
-        alpha = np.where(beta_c != beta, _best_first_angle(v, "Z", beta_c), alpha)
-        e[:, pos["X"]] = _limit(joint, "X", alpha)
-        e[:, pos["Z"]] = beta_c
+        a1 = np.arcsin(np.clip(v[:, 2], -1, 1))
+        b1 = np.arctan2(-v[:, 0], v[:, 1])
+        a2, b2 = _wrap(np.pi - a1), _wrap(b1 + np.pi)
+        best = None
+        for a_, b_ in ((a1, b1), (a2, b2)):  # the two exact solutions, clamped to the limits
+            bc = _limit(joint, "Z", b_)
+            ac = np.where(bc != b_, _best_first_angle(v, "Z", bc), a_)
+            ac = _limit(joint, "X", ac)
+            d = rot.qrot(rot.qmul(rot.axis_quat("Z", bc), rot.axis_quat("X", ac)), _Y)
+            err = np.sum(d * v, -1)
+            if best is None:
+                best = (ac, bc, err)
+            else:
+                better = err > best[2] + 1e-9
+                best = (np.where(better, ac, best[0]), np.where(better, bc, best[1]),
+                        np.maximum(err, best[2]))
+        e[:, pos["X"]] = best[0]
+        e[:, pos["Z"]] = best[1]
     elif joint.dof == "XY" and pos["X"] < pos["Y"]:
-        beta = _limit(joint, "Y", e[:, pos["Y"]])
+        # exact direction needs beta = azimuth of v about the rest axis (either sign of alpha);
+        # take the branch nearest the projected twist and move at most TWIST_SLACK from it, so
+        # the bone direction is corrected without spinning the joint
+        beta_p = e[:, pos["Y"]]
+        az = np.arctan2(v[:, 0], v[:, 2])
+        cand = np.stack([az, az + np.pi], -1)
+        dev = _wrap(cand - beta_p[:, None])
+        pick = np.take_along_axis(dev, np.argmin(np.abs(dev), -1)[:, None], -1)[:, 0]
+        tilt = np.sqrt(v[:, 0] ** 2 + v[:, 2] ** 2)
+        slack = np.radians(_TWIST_SLACK_DEG)
+        # full correction up to the slack, fading to none at 90 deg (where the nearest branch
+        # switches sides), so the result stays continuous
+        fade = np.clip((np.pi / 2 - np.abs(pick)) / (np.pi / 2 - slack), 0.0, 1.0)
+        corr = np.where(np.abs(pick) <= slack, pick, pick * fade)
+        # near the rest axis the azimuth is ill-defined and the error small: ramp in from 5 to 25 deg
+        lo_t, hi_t = np.sin(np.radians(5.0)), np.sin(np.radians(25.0))
+        corr *= np.clip((tilt - lo_t) / (hi_t - lo_t), 0.0, 1.0)
+        beta = _limit(joint, "Y", beta_p + corr)
         e[:, pos["Y"]] = beta
         e[:, pos["X"]] = _limit(joint, "X", _best_first_angle(v, "Y", beta))
     elif "X" in joint.dof and (joint.dof == "X" or joint.dof == "YX"):
@@ -496,6 +533,8 @@ def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
         world_q, euler_app, local_q = _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads,
                                               tails, contacts, m.frame_time, opts)
         heads, tails = solver.fk(root, world_q)
+    if opts.ground and opts.ik_legs:
+        root, heads, tails = _lift_root(solver, rig, root, world_q, heads, tails, m.frame_time)
     if opts.ik_arms:
         world_q, euler_app, local_q = _arm_ik(solver, rig, root, world_q, euler_app, local_q, heads,
                                               src, scale)
@@ -515,6 +554,27 @@ def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
         from .metrics import evaluate
         res.metrics = evaluate(m, res, mp, source=src)
     return res
+
+
+def _lift_root(solver, rig, root, world_q, heads, tails, frame_time):
+    """Raise the hips where a foot still goes below the floor after IK (a straight leg cannot
+    lift its own foot). The lift is a running max then a moving average over ~0.2 s, which never
+    falls below the needed lift, so the hips rise smoothly."""
+    feet = [rig.index("Left_Foot"), rig.index("Right_Foot")]
+    sole = np.minimum(heads[:, feet, 1] - rig.heads[feet, 1], tails[:, feet, 1] - rig.tails[feet, 1])
+    need = np.maximum(0.0, -sole.min(axis=1))
+    if not np.any(need > 1e-4):
+        return root, heads, tails
+    w = max(1, int(round(0.1 / frame_time)))
+    padded = np.pad(need, w, mode="edge")
+    win = np.lib.stride_tricks.sliding_window_view(padded, 2 * w + 1)
+    mx = win.max(axis=1)
+    padded = np.pad(mx, w, mode="edge")
+    lift = np.lib.stride_tricks.sliding_window_view(padded, 2 * w + 1).mean(axis=1)
+    root = root.copy()
+    root[:, 1] += lift
+    heads, tails = solver.fk(root, world_q)
+    return root, heads, tails
 
 
 def _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads, tails, contacts, frame_time, opts):

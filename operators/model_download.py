@@ -166,8 +166,8 @@ def poll_timer():
 
 def _notify(message: str, failed: bool) -> None:
     wm = bpy.context.window_manager
-    if wm is None or not wm.windows:
-        return
+    if bpy.app.background or wm is None or not wm.windows:
+        return  # no UI to pop up in (popup_menu crashes the bpy module)
 
     def draw(menu, _context):
         for line in _wrap(message):

@@ -63,6 +63,12 @@ def engine_settings(prefs) -> dict:
     if engine == 'vosk' and not model_dir:
         from .model_download import default_model_path
         model_dir = default_model_path(lang)
+        if model_dir is None:
+            from ..voice_anim.errors import DependencyMissing
+            how = ("press Download Speech Model in the Voice panel, or set "
+                   if lang == "en" else "download a vosk model for this language and set ")
+            raise DependencyMissing(f"No vosk model for language '{lang}': {how}the Model Folder "
+                                    "in Preferences > Add-ons > Voice Anim")
     return {"engine": engine, "lang": lang, "model_dir": model_dir,
             "threshold": float(prefs.confidence_threshold)}
 

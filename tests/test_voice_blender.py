@@ -401,7 +401,7 @@ def test_downloaded_default_model_is_found_for_vosk(blender, addon, server, mode
 def test_download_in_a_worker_thread_with_the_timer(blender, addon, server, models):
     bpy = blender
     dl = mod(addon, "model_download")
-    body = make_model_zip(marker="w")
+    body = make_model_zip(marker="w", extra={f"{MODEL}/am/blob.bin": os.urandom(300_000)})
     url = server.add(f"/{MODEL}.zip", body, delay=0.01)
     job = dl.downloads.start(url, sha(body), models)
     assert bpy.app.timers.is_registered(dl.poll_timer)
@@ -424,7 +424,7 @@ def test_unregister_cancels_a_running_download(blender, addon, server, models):
 
     bpy = blender
     dl = mod(addon, "model_download")
-    body = make_model_zip(marker="slow") + b""
+    body = make_model_zip(marker="slow", extra={f"{MODEL}/am/blob.bin": os.urandom(1_000_000)})
     url = server.add(f"/{MODEL}.zip", body, delay=0.05)
     job = dl.downloads.start(url, sha(body), models)
     time.sleep(0.2)
@@ -441,7 +441,7 @@ def test_unregister_cancels_a_running_download(blender, addon, server, models):
 def test_download_operator_rejects_a_second_concurrent_download(blender, addon, server, models):
     bpy = blender
     dl = mod(addon, "model_download")
-    body = make_model_zip()
+    body = make_model_zip(extra={f"{MODEL}/am/blob.bin": os.urandom(1_000_000)})
     url = server.add(f"/{MODEL}.zip", body, delay=0.05)
     dl.downloads.start(url, sha(body), models)
     try:

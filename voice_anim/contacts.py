@@ -4,7 +4,9 @@ A foot is in contact when it barely moves and is near the ground, as in SAN (Abe
 "Skeleton-Aware Networks for Deep Motion Retargeting", 2020, deep-motion-editing): per-frame
 displacement divided by body height under 0.003 *at 30 fps*. We express that threshold as a
 speed (0.09 body heights per second) so it means the same at 24, 30, 60 or 120 fps, and add a
-height test (within 6 % of body height of the lowest the foot gets in the clip). Runs shorter
+height test (within 6 % of body height of the lowest the foot gets in the clip). For sources
+whose own feet slide, the speed threshold follows the slowest tenth of the near-ground frames,
+capped at twice SAN's. Runs shorter
 than 0.1 s are dropped, gaps shorter than 0.05 s are closed.
 
 Lock weights blend in and out with the smoothstep ``2t^3 - 3t^2 + 1`` over ``blend_frames``
@@ -36,12 +38,23 @@ def detect_contacts(foot_positions: np.ndarray, frame_time: float, body_height: 
     if F < 2:
         return np.zeros(foot_positions.shape[:2], bool)
     fps = 1.0 / frame_time
-    vel = np.gradient(foot_positions, axis=0) * fps  # m/s
-    speed = np.linalg.norm(vel, axis=-1)
-    speed = _smooth(speed, max(1, int(round(fps / 30.0))) | 1)
+    # central difference over ~1/30 s, so 120 fps sensor noise does not read as motion
+    k = max(1, int(round(fps / 60.0)))
+    padded = np.concatenate([np.repeat(foot_positions[:1], k, 0), foot_positions,
+                             np.repeat(foot_positions[-1:], k, 0)])
+    speed = np.linalg.norm(padded[2 * k:] - padded[:-2 * k], axis=-1) * fps / (2 * k)  # m/s
+    speed = _smooth(speed, max(1, int(round(fps / 30.0))) | 1) / body_height
     h = foot_positions[..., up_axis]
     low = np.percentile(h, 2, axis=0)
-    contact = (speed / body_height < SPEED_THRESHOLD) & (h - low < HEIGHT_THRESHOLD * body_height)
+    near = h - low < HEIGHT_THRESHOLD * body_height
+    # Sources whose own feet slide (e.g. a retargeted conversion) never get under SAN's
+    # threshold; allow up to twice it, following the slowest tenth of the low frames.
+    thr = np.full(speed.shape[1], SPEED_THRESHOLD)
+    for f in range(speed.shape[1]):
+        low_speeds = speed[near[:, f], f]
+        if len(low_speeds) >= 10:
+            thr[f] = np.clip(1.3 * np.percentile(low_speeds, 10), SPEED_THRESHOLD, 2 * SPEED_THRESHOLD)
+    contact = (speed < thr) & near
     min_run = max(2, int(round(0.1 * fps)))
     max_gap = max(1, int(round(0.05 * fps)))
     for k in range(contact.shape[1]):  # per foot: runs clean-up (small loops over runs only)

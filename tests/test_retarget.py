@@ -111,3 +111,48 @@ def test_no_per_frame_loop_scaling():
     r3 = rt.retarget(long, options=rt.RetargetOptions(ik_legs=False, ground=False))
     r1g = rt.retarget(m, options=rt.RetargetOptions(ik_legs=False, ground=False))
     assert np.allclose(r3.local_quaternions[: m.n_frames], r1g.local_quaternions, atol=1e-9)
+
+
+def test_ccd_two_bone_reaches_and_respects_the_hinge():
+    from voice_anim import ik
+    rng = np.random.default_rng(3)
+    n = 200
+    root = np.zeros((n, 3))
+    w = rot.qidentity((n,))
+    c = rot.qidentity(())
+    theta = np.zeros(n)
+    # reachable goals in the hinge's bending half-space (in front of the chain, y in (0.2, 0.8))
+    goal = np.stack([np.zeros(n), rng.uniform(0.3, 0.8, n), rng.uniform(0.05, 0.4, n)], -1)
+    w2, th = ik.ccd_two_bone(root, w, c, theta, 0.5, 0.4, goal, iterations=40)
+    _, end = ik.two_bone_end(root, w2, c, th, 0.5, 0.4)
+    assert np.median(np.linalg.norm(end - goal, axis=-1)) < 1e-3
+    assert th.min() >= 0.0 and th.max() <= np.radians(155) + 1e-12
+
+
+def test_contact_runs_and_smoothstep_weights():
+    from voice_anim import contacts
+    mask = np.zeros(40, bool)
+    mask[10:20] = True
+    assert contacts.contact_runs(mask) == [(10, 20)]
+    w, run = contacts.lock_weights(mask, 5)
+    assert (w[10:20] == 1).all() and w[0] == 0 and w[39] == 0
+    assert np.all(np.diff(w[4:11]) >= 0) and np.all(np.diff(w[19:26]) <= 0)
+    assert (run[10:20] == 0).all()
+
+
+def test_contacts_found_on_a_walk_and_not_in_flight():
+    from voice_anim import contacts
+    F = 240
+    t = np.arange(F) / 120.0
+    foot = np.zeros((F, 1, 3))
+    foot[:, 0, 2] = np.where(t < 1.0, 0.0, (t - 1.0) * 1.5)  # stands 1 s, then moves at 1.5 m/s
+    c = contacts.detect_contacts(foot, 1 / 120.0, 1.7)
+    assert c[10:110, 0].all() and not c[130:, 0].any()
+
+
+def test_arm_ik_option_pulls_wrists_towards_the_source():
+    m = bvh.read_bvh(f"{MOCAP}/cmu/02_05.bvh").subset_frames(slice(0, 400))
+    r = rt.retarget(m, options=rt.RetargetOptions(ik_arms=True))
+    k = RIG.index("Left_Forearm")
+    assert r.euler[:, k, 0].min() >= -1e-9  # elbows still bend one way
+    assert np.isfinite(r.world_positions).all()

@@ -48,11 +48,37 @@ def describe(command: dict) -> str:
     return " ".join([action.replace("_", " ")] + rest)
 
 
+MAX_RUNTIME_WORDS = 3  # longer object/action names would only add confusable phrases
+
+
+def library_clip_keywords() -> list[str]:
+    """Keywords of the built-in motion library (``voice_anim/library/index.json``)."""
+    from pathlib import Path
+
+    index = Path(__file__).resolve().parent.parent / "voice_anim" / "library" / "index.json"
+    try:
+        clips = json.loads(index.read_text(encoding="utf-8")).get("clips", [])
+    except (OSError, ValueError):
+        return []
+    return [c["keyword"] for c in clips if isinstance(c, dict) and c.get("keyword")]
+
+
 def runtime_vocabulary(scene) -> tuple[list[str], list[str]]:
-    """Scene object names and motion clip names that join the grammar at run time."""
-    names = sorted({obj.name for obj in scene.objects})
-    clips = sorted({action.name for action in bpy.data.actions if not action.name.startswith(".")})
-    return names, clips
+    """Scene object names and motion clip names that join the grammar at run time.
+
+    Clips: the motion library's keywords and the names of the file's Actions (retargeted
+    clips). Names longer than ``MAX_RUNTIME_WORDS`` spoken words are left out.
+    """
+    from ..voice_anim.grammar import spoken_form
+
+    def short(name):
+        spoken = spoken_form(name)
+        return bool(spoken) and len(spoken.split()) <= MAX_RUNTIME_WORDS
+
+    names = sorted({obj.name for obj in scene.objects if short(obj.name)})
+    clips = set(library_clip_keywords())
+    clips.update(a.name for a in bpy.data.actions if not a.name.startswith(".") and short(a.name))
+    return names, sorted(clips)
 
 
 def engine_settings(prefs) -> dict:

@@ -134,3 +134,20 @@ def test_from_arrays_round_trip():
     re = bvh.Motion.from_arrays(m.names, m.parents, m.offsets, lq, m.local_positions()[:, 0],
                                 m.frame_time)
     assert np.allclose(re.world_positions(), m.world_positions(), atol=1e-6)
+
+
+def test_motion_from_pose_arrays_matches_the_clip():
+    """Feed a clip the way an armature stores it (bone rest frames + bone-local pose) and get
+    the same world motion back."""
+    m = bvh.read_bvh(f"{MOCAP}/cmu/09_01.bvh")
+    rng = np.random.default_rng(5)
+    J = len(m.names)
+    rest_q = rot.qnormalize(rng.normal(size=(J, 4)))  # arbitrary bone rolls/orientations
+    lq = m.local_rotations()
+    pose = rot.qmul(rot.qmul(rot.qconj(rest_q)[None], lq), rest_q[None])
+    heads = m.rest_positions()
+    loc = np.zeros((m.n_frames, J, 3))
+    loc[:, 0] = rot.qrot(rot.qconj(rest_q[0]), m.local_positions()[:, 0] - m.offsets[0])
+    back = bvh.motion_from_pose_arrays(m.names, m.parents, heads, rot.qto_matrix(rest_q), pose,
+                                       m.frame_time, locations=loc)
+    assert np.allclose(back.world_positions(), m.world_positions(), atol=1e-6)

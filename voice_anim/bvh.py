@@ -24,6 +24,10 @@ Additions beyond the shared API:
 * ``Motion.rotation_orders``: per joint, the applied rotation order (``'YXZ'`` for channels
   ``Zrotation Xrotation Yrotation``), ``''`` for a joint without rotation channels.
 * ``Motion.subset_frames(index)`` and ``Motion.resample(fps)``.
+* :func:`motion_from_pose_arrays`: a Motion from an armature's rest pose + pose-bone
+  quaternions/locations (the "Retarget Selected Armature" route), armature axes.
+* ``Motion.from_arrays`` takes BVH-style local quaternions: each joint's rotation relative to
+  its parent, in world-aligned rest (OFFSET) axes.
 """
 from __future__ import annotations
 
@@ -39,7 +43,7 @@ import numpy as np
 from . import rotations as rot
 from .errors import BVHError
 
-__all__ = ["BVHJoint", "Motion", "read_bvh", "write_bvh", "normalize", "BVHError",
+__all__ = ["BVHJoint", "Motion", "read_bvh", "write_bvh", "normalize", "BVHError", "motion_from_pose_arrays",
            "CMU_UNIT_METRES"]
 
 CMU_UNIT_METRES = 0.056444  # cgspeed CMU files: (1/0.45) inch, about 5.6 cm
@@ -243,6 +247,47 @@ class Motion:
             joints.append(BVHJoint(name, int(parents[i]), offsets[i].copy(), chans, es))
         data = np.concatenate(cols, axis=1) if cols else np.zeros((F, 0))
         return cls(joints, float(frame_time), data, path, [], dict(meta or {}))
+
+
+def motion_from_pose_arrays(names, parents, rest_heads, rest_rotations, pose_quaternions,
+                            frame_time: float, *, locations=None, rest_tails=None,
+                            path: str | None = None) -> Motion:
+    """A Motion from an armature's rest pose and pose-bone channels (e.g. read from F-curves).
+
+    ``rest_heads`` (J,3) and ``rest_rotations`` (J,3,3) are ``bone.head_local`` and
+    ``bone.matrix_local.to_3x3()`` (armature space); ``pose_quaternions`` (F,J,4) are the
+    pose bones' ``rotation_quaternion`` (w,x,y,z, bone-local); ``locations`` (F,J,3) the pose
+    bones' ``location`` (bone-local; the root's at least, zeros elsewhere are fine);
+    ``rest_tails`` (J,3) become End Sites of leaf bones. Axes stay the armature's (Blender:
+    Z-up, -Y forward): :func:`normalize` detects Z-up and converts.
+
+    A BVH local rotation is expressed in world-aligned rest axes, so ``L = R_rest P R_rest^-1``,
+    and a head moves by ``R_rest * location`` in its parent's rest-aligned frame.
+    """
+    names = list(names)
+    parents = np.asarray(parents, dtype=np.int64)
+    heads = np.asarray(rest_heads, float).reshape(len(names), 3)
+    rest_q = rot.qfrom_matrix(np.asarray(rest_rotations, float).reshape(len(names), 3, 3))
+    pq = rot.qnormalize(np.asarray(pose_quaternions, float).reshape(-1, len(names), 4))
+    F = pq.shape[0]
+    lq = rot.qmul(rot.qmul(rest_q[None], pq), rot.qconj(rest_q)[None])
+    offsets = heads.copy()
+    for i, p in enumerate(parents):
+        if p >= 0:
+            offsets[i] = heads[i] - heads[p]
+    loc = np.zeros((F, len(names), 3)) if locations is None else \
+        np.asarray(locations, float).reshape(F, len(names), 3)
+    trans = offsets[None] + rot.qrot(rest_q[None], loc)  # (F,J,3) local translation
+    has_children = set(int(p) for p in parents if p >= 0)
+    end_sites = None
+    if rest_tails is not None:
+        tails = np.asarray(rest_tails, float).reshape(len(names), 3)
+        end_sites = [None if i in has_children else tails[i] - heads[i] for i in range(len(names))]
+    moving = np.abs(loc[:, parents >= 0]).max(initial=0.0) > 1e-9
+    roots = parents < 0
+    return Motion.from_arrays(names, parents, offsets, lq, trans[:, np.flatnonzero(roots)[0]],
+                              frame_time, end_sites=end_sites, path=path,
+                              positions=trans if moving else None)
 
 
 # --------------------------------------------------------------------------- reading

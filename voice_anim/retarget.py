@@ -32,6 +32,15 @@ Method (after the MakeWalk / Rokoko / Auto-Rig Pro common core, plus the paper b
    lifted by the same IK. The feet keep their world orientation.
 8. Quaternion hemisphere continuity and Euler unwrapping per joint.
 
+Additions beyond the shared API: ``RetargetOptions`` also has ``ground``, ``blend_seconds``,
+``units``, ``up`` and ``compute_metrics``; ``RetargetResult`` also carries ``world_rotations``
+(F,16,4 bone frames in world), ``tails`` (F,16,3), ``source_path``, ``rest_used`` ('bind' or
+'first_frame') and ``scale`` (rig leg length / source leg length). ``source_skeleton()`` exposes
+the per-rig-joint source heads/tails/directions used by the solve and the metrics.
+``ik_arms`` pulls the wrists onto the source wrists scaled by arm length, which trades some
+bone-direction fidelity (about 10 deg on the arm bones of CMU 02_05) for hand placement; it is
+off by default.
+
 Every step is vectorized over frames; Python loops run over joints, CCD iterations and contact
 runs only. The metrics (:mod:`voice_anim.metrics`) are computed into ``RetargetResult.metrics``.
 """

@@ -97,3 +97,27 @@ def test_paths_are_optimal_and_consistent(seed, n_obstacles):
         length = float(np.sum(np.where(np.abs(steps).sum(1) == 2, np.sqrt(2), 1.0)))
         assert abs(length - d) <= 1e-6 * max(1.0, d)
         assert tuple(path[-1]) == goal or not g.free[goal[1], goal[0]]
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(60, 110), density=st.floats(0, 0.3),
+       changes=st.lists(st.sampled_from(["box", "clear", "goal"]), min_size=3, max_size=10))
+def test_incremental_matches_dijkstra_on_larger_maps(seed, n, density, changes):
+    """Large enough that the raise wave works in a window smaller than the grid."""
+    rng = np.random.default_rng(seed)
+    g = Grid(n, n)
+    for _ in range(int(density * n * n / 20)):
+        g.block_footprint(rng.random(2) * n, rng.random(2) * 6 + 0.5, rng.random() * 3)
+    goals = [(int(rng.integers(n)), int(rng.integers(n))) for _ in range(2)]
+    field = DistanceField(g, goals)
+    for kind in changes:
+        if kind == "box":
+            g.block_footprint(rng.random(2) * n, rng.random(2) * 4 + 0.5, rng.random() * 3)
+        elif kind == "clear":
+            x, y = rng.integers(n, size=2)
+            g.free[max(0, y - 3):y + 3, max(0, x - 3):x + 3] = True
+        else:
+            goals = [(int(rng.integers(n)), int(rng.integers(n)))]
+            field.set_goals(goals)
+        field.update()
+        assert _same(field.distances, reference_distances(g.free, goals))

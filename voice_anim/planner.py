@@ -266,6 +266,7 @@ class DistanceField:
         self._goal_mask = np.zeros((H + 2, W + 2), dtype=bool)  # requested goals
         self._skew_cache: dict = {}
         self._goals = self._check_goals(goals)
+        self._goal_cells: set = set()
         self._goals_dirty = False
         self._full_recompute()
 
@@ -346,33 +347,27 @@ class DistanceField:
         st.full = False
         st.touched = st.invalidated = st.changed = st.sweeps = st.expansions = 0
         st.updates += 1
-        same_grid = (np.array_equal(self._free[inner], g.free)
-                     and np.array_equal(self._h[inner], g.heights)
-                     and np.array_equal(self._e[inner], g.cost))
-        if same_grid and not self._goals_dirty:
-            return st
-        changed = (self._free[inner] != g.free)
-        if not same_grid:
+        changed = self._free[inner] != g.free
+        if not np.array_equal(self._h[inner], g.heights):
             changed |= self._h[inner] != g.heights
+        if not np.array_equal(self._e[inner], g.cost):
             changed |= self._e[inner] != g.cost
-        new_goal_mask = np.zeros_like(self._goal_mask)
-        if len(self._goals):
-            new_goal_mask[self._goals[:, 1] + 1, self._goals[:, 0] + 1] = True
-        self._goals_dirty = False
-        goal_diff = new_goal_mask != self._goal_mask
-        ys, xs = np.nonzero(changed)
-        gys, gxs = np.nonzero(goal_diff[1:-1, 1:-1])
-        if len(ys) == 0 and len(gys) == 0:
+        any_cell = bool(changed.any())
+        if not any_cell and not self._goals_dirty:
             return st
+        ys, xs = np.nonzero(changed) if any_cell else (np.zeros(0, int), np.zeros(0, int))
         if len(ys) > 0.25 * H * W:
             self._full_recompute()
             return st
+        # goal cells in padded (row, col) coordinates
+        old_goals = self._goal_cells
+        new_goals = {(int(y) + 1, int(x) + 1) for x, y in self._goals}
+        self._goals_dirty = False
         d = self._d
-        d_before = d.copy()
-        old_eff = self._goal_mask & self._free
+        old_eff = [c for c in old_goals if self._free[c]]
         seeds = []
-        cells_y = [gys + 1]
-        cells_x = [gxs + 1]
+        cells_y = []
+        cells_x = []
         if len(ys):
             ys = ys + 1
             xs = xs + 1
@@ -383,16 +378,15 @@ class DistanceField:
             rx0, rx1 = max(xs.min() - 2, 0), min(xs.max() + 3, W + 2)
             old = [c[ry0:ry1, rx0:rx1].copy() for c in self._cost]
             self._edge_costs(ry0, ry1, rx0, rx1)
+            par = self._parent
             for o, (dx, dy) in enumerate(ORIENTATIONS):
-                inc = self._cost[o][ry0:ry1, rx0:rx1] > old[o]
-                iy, ix = np.nonzero(inc)
+                iy, ix = np.nonzero(self._cost[o][ry0:ry1, rx0:rx1] > old[o])
                 if len(iy) == 0:
                     continue
                 iy = iy + ry0
                 ix = ix + rx0
                 # the edge's first cell relies on it if its parent step runs along the edge;
                 # the second cell if its parent step runs back along it
-                par = self._parent
                 a = par[iy, ix] == _FWD[o]
                 seeds.append(np.stack([iy[a], ix[a]], 1))
                 jy, jx = iy + dy, ix + dx
@@ -403,37 +397,46 @@ class DistanceField:
             # newly blocked cells always lose their value
             nb = ~self._free[ys, xs]
             seeds.append(np.stack([ys[nb], xs[nb]], 1))
-        # removed (or newly blocked) goals lose their zero
-        removed = old_eff & ~(new_goal_mask & self._free)
-        if removed.any():
-            seeds.append(np.argwhere(removed))
-        # the goal set used from now on
-        self._goal_mask = new_goal_mask
+        # goals that went away (or got blocked) lose their zero: a raise wave from them
+        removed = [c for c in old_eff if c not in new_goals or not self._free[c]]
+        if removed:
+            seeds.append(np.array(removed, dtype=np.int64))
+        for c in old_goals:
+            self._goal_mask[c] = False
+        for c in new_goals:
+            self._goal_mask[c] = True
+        self._goal_cells = new_goals
         invalid = self._descendants(np.concatenate(seeds) if seeds else np.zeros((0, 2), int))
         st.invalidated = len(invalid)
         if len(invalid):
-            d[invalid[:, 0], invalid[:, 1]] = np.inf
-            self._parent[invalid[:, 0], invalid[:, 1]] = -1
             cells_y.append(invalid[:, 0])
             cells_x.append(invalid[:, 1])
-        eff = self._goal_mask & self._free
-        ny, nx = np.nonzero(eff & (d != 0))
-        d[eff] = 0.0
-        if len(ny):
-            cells_y.append(ny)
-            cells_x.append(nx)
+        eff = [c for c in new_goals if self._free[c] and d[c] != 0.0]
+        if eff:  # new goals: a lower wave from them
+            e = np.array(eff, dtype=np.int64)
+            cells_y.append(e[:, 0])
+            cells_x.append(e[:, 1])
+        if not cells_y:
+            return st
         allys = np.concatenate(cells_y)
         allxs = np.concatenate(cells_x)
         if len(allys) == 0:
             return st
         win = [max(int(allys.min()) - 2, 0), min(int(allys.max()) + 3, H + 2),
                max(int(allxs.min()) - 2, 0), min(int(allxs.max()) + 3, W + 2)]
-        self._relax_window(win, d_before)
+        y0, y1, x0, x1 = win
+        before = d[y0:y1, x0:x1].copy()
+        if len(invalid):
+            d[invalid[:, 0], invalid[:, 1]] = np.inf
+            self._parent[invalid[:, 0], invalid[:, 1]] = -1
+        for c in eff:
+            d[c] = 0.0
+        before = self._relax_window(win, before)
         st.total_touched += st.touched
         y0, y1, x0, x1 = win
-        st.changed = int(np.count_nonzero(
-            ~np.isclose(d[y0:y1, x0:x1], d_before[y0:y1, x0:x1], rtol=0, atol=1e-9)
-            & ~(np.isinf(d[y0:y1, x0:x1]) & np.isinf(d_before[y0:y1, x0:x1]))))
+        now = d[y0:y1, x0:x1]
+        st.changed = int(np.count_nonzero(~np.isclose(now, before, rtol=0, atol=1e-9)
+                                          & ~(np.isinf(now) & np.isinf(before))))
         return st
 
     # -- internals ---------------------------------------------------------------------------
@@ -467,6 +470,8 @@ class DistanceField:
         self._goal_mask[:] = False
         if len(self._goals):
             self._goal_mask[self._goals[:, 1] + 1, self._goals[:, 0] + 1] = True
+        self._goal_cells = {(int(y) + 1, int(x) + 1) for x, y in self._goals}
+        self._goals_dirty = False
         self._d[:] = np.inf
         self._d[self._goal_mask & self._free] = 0.0
         st = self.stats
@@ -509,7 +514,13 @@ class DistanceField:
             out[p] = np.where(ok, c, np.inf)
 
     def _descendants(self, seeds: np.ndarray) -> np.ndarray:
-        """Seeds plus every cell whose shortest-path-tree chain passes through a seed."""
+        """Seeds plus every cell whose shortest-path-tree chain passes through a seed.
+
+        A descendant p of seed s has ``d[p] = d[s] + dist(s, p) >= dmin + octile(p - box)``
+        (box = bounding box of the seeds), and so does every cell on its chain. Pointer jumping
+        runs over the cells meeting that bound inside a window around the seeds; the window
+        grows while a descendant sits on its border or a chain leaves it through a cell that
+        still meets the bound (it might come back to a seed)."""
         if len(seeds) == 0:
             return seeds
         d = self._d
@@ -521,33 +532,62 @@ class DistanceField:
         dmin = float(sd[fin].min())
         sy0, sy1 = int(seeds[:, 0].min()), int(seeds[:, 0].max())
         sx0, sx1 = int(seeds[:, 1].min()), int(seeds[:, 1].max())
-        # octile lower bound: a descendant p of seed s has d[p] >= d[s] + octile(p - s)
         Hp, Wp = d.shape
-        yy = np.arange(Hp)
-        xx = np.arange(Wp)
-        ddy = np.maximum(np.maximum(sy0 - yy, yy - sy1), 0)
-        ddx = np.maximum(np.maximum(sx0 - xx, xx - sx1), 0)
-        lb = dmin + octile(ddx[None, :], ddy[:, None]) - 1e-7
-        cand = (d >= lb) & np.isfinite(d)
-        cy, cx = np.nonzero(cand)
-        n = len(cy)
-        # compressed pointer jumping among the candidates
-        index = np.full(d.shape, -1, dtype=np.int64)
-        index[cy, cx] = np.arange(n)
         dtab = np.array(DIRECTIONS + ((0, 0),), dtype=np.int64)
-        k = self._parent[cy, cx].astype(np.int64)
-        step = dtab[k]
-        par = index[cy + step[:, 1], cx + step[:, 0]]
-        own = np.arange(n)
-        jump = np.where(par < 0, own, par)
-        mark = np.zeros(n, dtype=bool)
-        mark[index[seeds[:, 0], seeds[:, 1]]] = True
-        for _ in range(64):
-            mark |= mark[jump]
-            nxt = jump[jump]
-            if np.array_equal(nxt, jump):
+
+        def bound(ys, xs):  # the octile lower bound of a descendant's distance
+            ddy = np.maximum(np.maximum(sy0 - ys, ys - sy1), 0)
+            ddx = np.maximum(np.maximum(sx0 - xs, xs - sx1), 0)
+            return dmin + octile(ddx, ddy) - 1e-7
+
+        reach = 16
+        while True:
+            y0, y1 = max(sy0 - reach, 0), min(sy1 + reach + 1, Hp)
+            x0, x1 = max(sx0 - reach, 0), min(sx1 + reach + 1, Wp)
+            D = d[y0:y1, x0:x1]
+            lb = bound(np.arange(y0, y1)[:, None], np.arange(x0, x1)[None, :])
+            cy, cx = np.nonzero((D >= lb) & np.isfinite(D))
+            n = len(cy)
+            cy += y0
+            cx += x0
+            index = np.full(D.shape, -1, dtype=np.int64)
+            index[cy - y0, cx - x0] = np.arange(n)
+            ROOT, EXIT = n, n + 1
+            step = dtab[self._parent[cy, cx].astype(np.int64)]
+            py, px = cy + step[:, 1], cx + step[:, 0]
+            inside = (py >= y0) & (py < y1) & (px >= x0) & (px < x1)
+            par = np.full(n, ROOT, dtype=np.int64)
+            par[inside] = index[py[inside] - y0, px[inside] - x0]
+            par[par < 0] = ROOT
+            own_root = step[:, 0] == 0
+            own_root &= step[:, 1] == 0
+            par[own_root] = ROOT
+            out = ~inside
+            if out.any():  # a chain leaves the window: could it still reach a seed?
+                oy, ox = py[out], px[out]
+                oy = np.clip(oy, 0, Hp - 1)
+                ox = np.clip(ox, 0, Wp - 1)
+                maybe = d[oy, ox] >= bound(oy, ox)
+                par[np.nonzero(out)[0][maybe]] = EXIT
+            jump = np.concatenate([par, [ROOT, EXIT]])
+            mark = np.zeros(n + 2, dtype=bool)
+            mark[index[seeds[:, 0] - y0, seeds[:, 1] - x0]] = True
+            for _ in range(64):
+                mark |= mark[jump]
+                nxt = jump[jump]
+                if np.array_equal(nxt, jump):
+                    break
+                jump = nxt
+            mark = mark[:n]
+            whole = y0 == 0 and x0 == 0 and y1 == Hp and x1 == Wp
+            if whole:
                 break
-            jump = nxt
+            uncertain = (~mark & (jump[:n] == EXIT)).any()
+            on_border = mark & (((cy == y0) & (y0 > 0)) | ((cy == y1 - 1) & (y1 < Hp))
+                                | ((cx == x0) & (x0 > 0)) | ((cx == x1 - 1) & (x1 < Wp)))
+            if not uncertain and not on_border.any():
+                break
+            reach *= 4
         return np.stack([cy[mark], cx[mark]], 1)
 
     def _skew(self, h: int, w: int, anti: bool):
@@ -564,8 +604,11 @@ class DistanceField:
             self._skew_cache[key] = got
         return got
 
-    def _relax_window(self, win: list[int], d_before) -> None:
-        """Sweep the window to a fixed point; grow it while its border still improves."""
+    def _relax_window(self, win: list[int], before):
+        """Sweep the window to a fixed point; grow it while its border still improves.
+
+        ``before`` holds the window's values before the update (None for a full recompute);
+        returns it grown to the final window, which ``win`` is updated to."""
         d = self._d
         Hp, Wp = d.shape
         st = self.stats
@@ -574,13 +617,12 @@ class DistanceField:
             self._sweep_to_fixpoint(y0, y1, x0, x1)
             st.touched += (y1 - y0) * (x1 - x0)
             self._parents(max(y0 - 1, 0), min(y1 + 1, Hp), max(x0 - 1, 0), min(x1 + 1, Wp))
-            if d_before is None:
-                return
+            if before is None:
+                return None
             grow = max(8, (y1 - y0) // 2, (x1 - x0) // 2)
             new = list(win)
-            tol = _TOL * (1.0 + np.where(np.isfinite(d_before[y0:y1, x0:x1]),
-                                         d_before[y0:y1, x0:x1], 0.0))
-            imp = d[y0:y1, x0:x1] < d_before[y0:y1, x0:x1] - tol
+            tol = _TOL * (1.0 + np.where(np.isfinite(before), before, 0.0))
+            imp = d[y0:y1, x0:x1] < before - tol
             if y0 > 0 and imp[0].any():
                 new[0] = max(0, y0 - grow)
             if y1 < Hp and imp[-1].any():
@@ -590,8 +632,12 @@ class DistanceField:
             if x1 < Wp and imp[:, -1].any():
                 new[3] = min(Wp, x1 + grow)
             if new == win:
-                return
+                return before
             st.expansions += 1
+            # cells outside the old window are untouched: their current value is "before"
+            grown = d[new[0]:new[1], new[2]:new[3]].copy()
+            grown[y0 - new[0]:y1 - new[0], x0 - new[2]:x1 - new[2]] = before
+            before = grown
             win[:] = new
 
     def _sweep_to_fixpoint(self, y0: int, y1: int, x0: int, x1: int) -> None:

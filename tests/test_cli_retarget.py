@@ -59,3 +59,14 @@ def test_module_entry_point_jobs_and_mapping(tmp_path):
 
 def test_bad_inputs():
     assert main(["--quiet", "/nonexistent/none.bvh"]) == 1
+
+
+def test_fbx_without_bpy_is_a_clear_error(tmp_path):
+    code = ("import sys; sys.modules['bpy'] = None\n"
+            "from voice_anim.cli_retarget import main\n"
+            f"sys.exit(main(['--quiet', '--format', 'fbx', '--out', {str(tmp_path)!r}, "
+            f"'{MOCAP}/cmu/09_01.bvh']))")
+    r = subprocess.run([sys.executable, "-c", code], cwd="/work/main", capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 1
+    assert "needs Blender's bpy" in r.stderr and "--format bvh works without it" in r.stderr

@@ -7,7 +7,8 @@ share of frames, root path ratio, satisfactory (issue 3 targets: <= 3 deg mean, 
 <= 2 % skating, <= 1 % penetration, ratio 0.9-1.1), and the same metrics for an in-run NAIVE
 baseline (local rotations copied by name into the rig joints, no rest alignment, no direction
 correction, unscaled root, no IK). Also the time of parse + retarget + IK + BVH write, and the
-non-humanoid refusal (the crab). --quick runs one file per convention.
+non-humanoid refusal (the crab). First it times parse + retarget + IK + write on a 5,000-frame
+CMU clip. --quick runs one file per convention and one timing repeat.
 """
 from __future__ import annotations
 
@@ -58,6 +59,34 @@ def naive(motion) -> tuple[RetargetResult, object, object]:
     return res
 
 
+def speed_table(mocap: str, repeats: int = 3) -> None:
+    """parse + retarget + IK + write on a 5,000-frame CMU clip (02_10 played forth and back)."""
+    src = bvh.read_bvh(os.path.join(mocap, "cmu", "02_10.bvh"))
+    idx = np.concatenate([np.arange(src.n_frames), np.arange(src.n_frames - 2, 0, -1)])[:5000]
+    tmp = tempfile.mkdtemp(prefix="bench_speed_")
+    path = os.path.join(tmp, "cmu_5000.bvh")
+    bvh.write_bvh(path, src.subset_frames(idx))
+    size = os.path.getsize(path) / 1e6
+    rows = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        m = bvh.read_bvh(path)
+        t1 = time.perf_counter()
+        r = retarget(m)
+        t2 = time.perf_counter()
+        bvh.write_bvh(os.path.join(tmp, "out.bvh"), result_to_motion(r))
+        t3 = time.perf_counter()
+        nv = naive(m)
+        t4 = time.perf_counter()
+        rows.append((t1 - t0, t2 - t1, t3 - t2, t3 - t0, t4 - t3))
+    best = np.min(np.array(rows), axis=0)
+    print(f"SPEED on a {m.n_frames}-frame CMU clip ({size:.1f} MB), best of {repeats}:")
+    print(f"  parse {best[0] * 1000:6.0f} ms | retarget+IK+metrics {best[1] * 1000:6.0f} ms | "
+          f"write {best[2] * 1000:6.0f} ms | TOTAL {best[3] * 1000:6.0f} ms "
+          f"({m.n_frames / best[3]:.0f} frames/s) | naive baseline retarget {best[4] * 1000:6.0f} ms")
+    print()
+
+
 def humanoid_files(root: str, quick: bool) -> list[str]:
     files = sorted(glob.glob(os.path.join(root, "*", "*.bvh")))
     if quick:
@@ -76,6 +105,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--mocap", default="/work/shared/mocap")
     args = ap.parse_args(argv)
+    speed_table(args.mocap, 1 if args.quick else 3)
     files = humanoid_files(args.mocap, args.quick)
     hdr = (f"{'file':44} {'frames':>6} {'ms':>6} | {'mean':>5} {'p95':>5} {'skate':>6} {'pen':>6} "
            f"{'path':>5} {'ok':>3} | naive: {'mean':>5} {'p95':>5} {'skate':>6} {'pen':>6} {'path':>5} {'ok':>3}")

@@ -32,7 +32,7 @@ def two_bone_end(root, w_upper, c_quat, theta, len_upper, len_lower):
 
 
 def ccd_two_bone(root, w_upper, c_quat, theta, len_upper, len_lower, goal,
-                 limits=(0.0, np.radians(155.0)), iterations: int = 16, tol: float = 1e-4):
+                 limits=(0.0, np.radians(155.0)), iterations: int = 10, tol: float = 1e-4):
     """Solve for (w_upper (N,4), theta (N,)) so the chain end reaches ``goal`` (N,3)."""
     w_upper = np.array(w_upper, float)
     theta = np.array(theta, float)

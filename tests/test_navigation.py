@@ -373,3 +373,17 @@ def test_corridor_deadlock_is_detected_and_resolved():
     states = sim.states()
     assert all(s.status.startswith("arrived") for s in states), [s.status for s in states]
     assert sim.deadlocks >= 1  # they met head-on, noticed it, and one side-stepped
+
+
+def test_long_steps_are_split_and_never_cross_a_wall():
+    sim = make_sim(n=81, origin=(-10.0, -10.0))
+    wall = ObstacleSpec("thin", (2.0, 0.0), (0.1, 12.0))
+    sim.set_obstacles([wall])
+    sim.add_character("a", (0.0, 0.0), heading=0.0)
+    sim.apply({"action": "run"})
+    for _ in range(5):
+        st = sim.step(1.0)[0]  # 1 s per call, e.g. skipped frames
+        assert st.position[0] < 2.0 - sim.config.radius
+    assert "turned away" in st.status or st.position[1] != 0.0
+    with pytest.raises(PlannerError, match="positive"):
+        sim.step(0.0)

@@ -84,6 +84,7 @@ class SimConfig:
     obstacle_distance: float = 2.0  # how far in front of the character it is dropped
     uneven_threshold: float = 0.05  # m of ground height change per metre travelled -> 'uneven'
     deadlock_steps: int = 30  # steps without progress before a deadlock is declared
+    max_substep: float = 0.05  # seconds; longer steps (skipped frames) are split
 
 
 
@@ -685,13 +686,23 @@ class Simulation:
 
     # -- stepping ----------------------------------------------------------------------------
     def step(self, dt: float) -> list[CharacterState]:
-        """Advance every character by ``dt`` seconds and return their states."""
-        n = len(self._names)
-        if n == 0:
-            return []
+        """Advance every character by ``dt`` seconds and return their states.
+
+        A long ``dt`` (skipped frames) is split into sub-steps of at most
+        ``config.max_substep`` seconds, so nobody hops across an obstacle or another character.
+        """
         dt = float(dt)
-        if not dt > 0:
+        if not dt > 0 or not math.isfinite(dt):
             raise PlannerError(f"step(dt): dt must be positive seconds, got {dt}")
+        if not self._names:
+            return []
+        parts = max(1, int(math.ceil(dt / max(self.config.max_substep, 1e-3) - 1e-9)))
+        for _ in range(parts):
+            self._step_once(dt / parts)
+        return self.states()
+
+    def _step_once(self, dt: float) -> None:
+        n = len(self._names)
         cfg = self.config
         plan = self.plan
         self.time += dt
@@ -923,7 +934,6 @@ class Simulation:
                                     cfg.clip_speeds, cfg.turn_rate, cfg.uneven_threshold)
         self._clips = clips
         self._rates = rates
-        return self.states()
 
     def _constrain(self, old: np.ndarray, new: np.ndarray, free_here: np.ndarray) -> np.ndarray:
         """Keep moves on free planning cells, inside the grid and within the step/slope

@@ -31,7 +31,7 @@ CREDIT = "CMU Graphics Lab Motion Capture Database, mocap.cs.cmu.edu"
 CLIPS = [
     ("walk", "07_01", "loop", 2.2, True, "CMU 07_01 walk"),
     ("run", "09_01", "loop", 1.4, True, "CMU 09_01 run"),
-    ("idle", "02_01", "still", 2.0, True, "CMU has no idle trial here: the most stationary window of 02_05 (punch/strike)"),
+    ("idle", "IDLE", "still", 2.0, True, "CMU has no idle trial here: the most stationary 2 s window among trials {IDLE_CANDIDATES}"),
     ("turn_left", "09_12", "turn_left", 2.0, False, "CMU 09_12 navigate: window with the largest left heading change"),
     ("turn_right", "09_12", "turn_right", 2.0, False, "CMU 09_12 navigate: window with the largest right heading change"),
     ("jump", "02_04", "active", 2.5, False, "CMU 02_04 jump, balance"),
@@ -41,7 +41,8 @@ CLIPS = [
     ("kick", "05_05", "foot_high", 2.5, False, "CMU has no kick trial here: 05_05 dance 'raised leg above hip height'"),
     ("bend", "02_06", "active", 3.0, False, "CMU 02_06 bend over, scoop up, rise"),
 ]
-TRIAL_FILE = {"idle": "02_05"}
+TRIAL_FILE = {}
+IDLE_CANDIDATES = ["02_05", "02_06", "02_07", "02_08", "02_10", "05_12"]
 
 
 def heading(res) -> np.ndarray:
@@ -93,7 +94,43 @@ def choose_window(res, rule: str, n: int) -> tuple[int, int]:
     return s, s + n
 
 
+def gait_period(res, s, e) -> float | None:
+    """Seconds per gait cycle from the autocorrelation of the left ankle height."""
+    y = res.world_positions[s:e, RIG.index("Left_Foot"), 1]
+    y = y - y.mean()
+    if len(y) < 12 or np.allclose(y, 0):
+        return None
+    ac = np.correlate(y, y, mode="full")[len(y) - 1:]
+    ac /= ac[0]
+    lo = int(0.25 / res.frame_time)  # cycles are longer than 0.25 s
+    if lo >= len(ac) - 2:
+        return None
+    k = lo + int(np.argmax(ac[lo:]))
+    if k <= lo or k >= len(ac) - 1:  # no interior peak: not periodic within the window
+        return None
+    return k * res.frame_time if ac[k] > 0.3 else None
+
+
 def stride(res, s, e) -> float | None:
+    """Stride length (one full gait cycle) = root speed x gait period."""
+    period = gait_period(res, s, e)
+    if period is None:
+        return None
+    speed = root_speed(res, s, e)
+    return float(speed * period) if speed > 0.3 else None
+
+
+def root_speed(res, s, e) -> float:
+    """Mean ground speed of the hips over the window, sway smoothed out (0.5 s average)."""
+    xz = res.root_translation[s:e][:, [0, 2]]
+    k = max(1, min(len(xz) // 2, int(round(0.5 / res.frame_time))))
+    kernel = np.ones(k) / k
+    smooth = np.stack([np.convolve(xz[:, i], kernel, mode="valid") for i in range(2)], -1)
+    path = np.linalg.norm(np.diff(smooth, axis=0), axis=-1).sum()
+    return float(path / max((len(smooth) - 1) * res.frame_time, 1e-9))
+
+
+def _old_stride(res, s, e) -> float | None:
     c = res.foot_contacts[s:e, 0]
     runs = contacts.contact_runs(c)
     if len(runs) < 2:
@@ -111,10 +148,22 @@ def main(argv=None) -> int:
     os.makedirs(OUT, exist_ok=True)
     index = {"credit": CREDIT, "fps": FPS, "rig": "voice_anim 16-joint rig (Y-up, metres)", "clips": []}
     for key, trial, rule, seconds, loop, note in CLIPS:
-        trial = TRIAL_FILE.get(key, trial)
-        src = os.path.join(args.mocap, f"{trial}.bvh")
-        res = retarget(bvh.read_bvh(src), options=RetargetOptions(fps=FPS))
-        s, e = choose_window(res, rule, int(round(seconds * FPS)))
+        n = int(round(seconds * FPS))
+        if trial == "IDLE":
+            best = None
+            for cand in IDLE_CANDIDATES:
+                r_ = retarget(bvh.read_bvh(os.path.join(args.mocap, f"{cand}.bvh")),
+                              options=RetargetOptions(fps=FPS))
+                s_, e_ = choose_window(r_, rule, n)
+                motion_amount = np.linalg.norm(np.diff(r_.world_positions[s_:e_], axis=0), axis=-1).sum()
+                if best is None or motion_amount < best[0]:
+                    best = (motion_amount, cand, r_, s_, e_)
+            _, trial, res, s, e = best
+            note = f"CMU has no idle trial here: the most stationary 2 s window among {', '.join(IDLE_CANDIDATES)}"
+        else:
+            src = os.path.join(args.mocap, f"{trial}.bvh")
+            res = retarget(bvh.read_bvh(src), options=RetargetOptions(fps=FPS))
+            s, e = choose_window(res, rule, n)
         mo = result_to_motion(res).subset_frames(slice(s, e))
         # start the clip at the origin on the ground plane, facing as recorded
         start = mo.channel_data[0, :3].copy()
@@ -124,12 +173,15 @@ def main(argv=None) -> int:
         bvh.write_bvh(os.path.join(OUT, fname), mo, decimals=4)
         dur = (e - s) / FPS
         xz = res.root_translation[s:e][:, [0, 2]]
-        speed = float(np.linalg.norm(xz[-1] - xz[0]) / max(dur, 1e-9))
-        st = stride(res, s, e)
+        speed = root_speed(res, s, e)
+        locomotion = key in ("walk", "run", "turn_left", "turn_right")
+        st = stride(res, s, e) if locomotion else None
+        period = gait_period(res, s, e) if locomotion else None
         h = heading(res)
         index["clips"].append({
             "keyword": key, "file": fname, "frames": int(e - s), "fps": FPS, "loop": loop,
             "root_speed_mps": round(speed, 3), "stride_length_m": None if st is None else round(st, 3),
+            "gait_period_s": None if period is None else round(period, 3),
             "turn_deg": round(float(np.degrees(h[e - 1] - h[s])), 1),
             "source_trial": f"CMU {trial}", "source_frames_120fps": [int(s * 4), int(e * 4)],
             "source_note": note, "metrics": {k: round(v, 3) for k, v in res.metrics.items()

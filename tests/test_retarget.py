@@ -1,4 +1,6 @@
 """Retarget math on real files: fidelity, DOF/limits, continuity, foot locking, output BVH."""
+import os
+
 import numpy as np
 import pytest
 
@@ -156,3 +158,19 @@ def test_arm_ik_option_pulls_wrists_towards_the_source():
     k = RIG.index("Left_Forearm")
     assert r.euler[:, k, 0].min() >= -1e-9  # elbows still bend one way
     assert np.isfinite(r.world_positions).all()
+
+
+def test_builtin_library_clips_are_rig_bvhs():
+    from voice_anim import library
+    idx = library.load_index()
+    assert "mocap.cs.cmu.edu" in idx["credit"]
+    total = sum(os.path.getsize(os.path.join(library.LIBRARY_DIR, f)) for f in os.listdir(library.LIBRARY_DIR)
+                if os.path.isfile(os.path.join(library.LIBRARY_DIR, f)))
+    assert total < 2_000_000
+    for kw in ("walk", "run", "idle", "turn_left", "turn_right", "jump"):
+        info = library.clip_info(kw)
+        m = library.load_clip(kw)
+        assert m.names == list(JOINT_NAMES) and m.n_frames == info["frames"]
+        assert info["source_trial"].startswith("CMU ")
+    assert library.clip_info("walk")["stride_length_m"] > 0.5
+    assert library.clip_info("turn_left")["turn_deg"] > 45 > -45 > library.clip_info("turn_right")["turn_deg"]

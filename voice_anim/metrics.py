@@ -11,6 +11,10 @@
   metres below the floor (ankle below its rest height, or toe below its rest height, over y=0).
 * ``root_path_ratio``: horizontal path length of the rig's hip / the source hip path scaled by
   the leg-length ratio (1.0 = the character travels exactly as far, in its own proportions).
+* ``orientation_mean_deg`` / ``orientation_p95_deg`` (information, no target): geodesic angle
+  between each rig bone's world frame and the rest-aligned source frame (``S(t) A``). Bone
+  directions match by construction; this shows the twist the rig's locked axes and the knee/
+  elbow hinge rules give up.
 * ``satisfactory``: all targets of issue 3 met (mean <= 3 deg, p95 <= 10 deg, skate <= 2 %,
   penetration <= 1 %, path ratio within 0.9-1.1).
 """
@@ -57,6 +61,12 @@ def evaluate(source_motion, result, mapping, *, source=None, rig=RIG) -> dict:
         tails = heads + rot.qrot(result.world_rotations,
                                  np.array([0.0, 1.0, 0.0]) * rig.lengths[None, :, None])
     err = bone_direction_errors(source.directions, heads, tails)
+    orient = None
+    if result.world_rotations is not None:
+        from . import rotations as rot
+        from .retarget import reference_frames
+        ref = reference_frames(source, rig)
+        orient = np.degrees(rot.qangle(rot.qmul(rot.qconj(ref), result.world_rotations)))
     fps = 1.0 / result.frame_time
     feet = [rig.index("Left_Foot"), rig.index("Right_Foot")]
     ankle = heads[:, feet]  # (F,2,3)
@@ -79,6 +89,8 @@ def evaluate(source_motion, result, mapping, *, source=None, rig=RIG) -> dict:
         "bone_dir_p95_deg": float(np.percentile(err, 95)),
         "bone_dir_max_deg": float(err.max()),
         "bone_dir_mean_by_joint": {n: float(err[:, k].mean()) for k, n in enumerate(rig.names)},
+        "orientation_mean_deg": None if orient is None else float(orient.mean()),
+        "orientation_p95_deg": None if orient is None else float(np.percentile(orient, 95)),
         "skate_share": skate_share,
         "skate_speed": skate_speed,
         "penetration_share": pen,

@@ -454,18 +454,24 @@ def _plane_normal(a: np.ndarray, b: np.ndarray, fallback: np.ndarray) -> np.ndar
     return x / np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-12)
 
 
+def reference_frames(src: SourceSkeleton, rig: Rig = RIG) -> np.ndarray:
+    """(F,16,4) rest-aligned source frames ``S(t) * A`` (see step 3 of the module docstring):
+    what each rig bone's world frame would be if the rig had every DOF of the source."""
+    g = _facing_rotation(src.rest_heads, rig)
+    rest_q = rot.qfrom_matrix(rig.rest_frames)
+    tgt_dir = rig.tails - rig.heads
+    rest_dir = src.rest_tails - src.rest_heads
+    q_align = rot.qbetween(rot.qrot(g, tgt_dir), rest_dir)  # (16,4)
+    A = rot.qmul(rot.qconj(src.rest_rotations), rot.qmul(q_align, rot.qmul(g, rest_q)))
+    return rot.qmul(src.rotations, A[None])
+
+
 def _desired_frames(src: SourceSkeleton, rig: Rig, solver: _Solver) -> np.ndarray:
     """(F,16,4) desired world bone frames (directions exact, twist from the rules above)."""
     names = rig.names
     i = {n: k for k, n in enumerate(names)}
     d_src = src.directions  # (F,16,3)
-    # rest alignment
-    g = _facing_rotation(src.rest_heads, rig)
-    tgt_dir = rig.tails - rig.heads
-    rest_dir = src.rest_tails - src.rest_heads
-    q_align = rot.qbetween(rot.qrot(g, tgt_dir), rest_dir)  # (16,4)
-    A = rot.qmul(rot.qconj(src.rest_rotations), rot.qmul(q_align, rot.qmul(g, solver.rest_q)))
-    w_ref = rot.qmul(src.rotations, A[None])  # (F,16,4)
+    w_ref = reference_frames(src, rig)  # (F,16,4)
     # swing the reference onto the exact direction
     y_ref = rot.qrot(w_ref, _Y)
     w_des = rot.qmul(rot.qbetween(y_ref, d_src), w_ref)

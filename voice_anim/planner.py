@@ -590,16 +590,31 @@ class DistanceField:
             reach *= 4
         return np.stack([cy[mark], cx[mark]], 1)
 
-    def _skew(self, h: int, w: int, anti: bool):
-        key = (h, w, anti)
+    def _lines(self, h: int, w: int):
+        """Line layouts of an (h, w) window, cached by shape: for each orientation an
+        (length, lines) array of window-flat cell indices (``h * w`` = padding) and the
+        cell -> line map."""
+        key = (h, w)
         got = self._skew_cache.get(key)
         if got is None:
+            pad = h * w
+            flat = np.arange(h * w).reshape(h, w)
+            nc = w + h - 1
             i = np.arange(h)[:, None]
             j = np.arange(w)[None, :]
-            col = (i + j) if anti else (j - i + h - 1)
-            flat = (i * (w + h - 1) + col).ravel()
-            got = flat
-            if len(self._skew_cache) > 64:
+            layouts = [flat.T.copy(), flat.copy()]  # rows: along x per y; cols: along y per x
+            for anti in (False, True):
+                col = (i + j) if anti else (j - i + h - 1)
+                B = np.full((h, nc), pad, dtype=np.int64)
+                B[np.broadcast_to(i, (h, w)), col] = flat
+                layouts.append(B)
+            line_of = []
+            for L in layouts:
+                m = np.empty(pad + 1, dtype=np.int64)
+                m[L.ravel()] = np.broadcast_to(np.arange(L.shape[1])[None, :], L.shape).ravel()
+                line_of.append(m)
+            got = (layouts, line_of)
+            if len(self._skew_cache) > 32:
                 self._skew_cache.clear()
             self._skew_cache[key] = got
         return got
@@ -641,52 +656,65 @@ class DistanceField:
             win[:] = new
 
     def _sweep_to_fixpoint(self, y0: int, y1: int, x0: int, x1: int) -> None:
+        """Segmented line sweeps over the window until nothing improves. A line is swept
+        again in an orientation only if one of its cells changed since its last sweep there
+        (a sweep leaves its own lines at their fixed point)."""
         d = self._d
         D = d[y0:y1, x0:x1]
         h, w = D.shape
+        if h * w == 0:
+            return
         st = self.stats
-        c0 = self._cost[0][y0:y1, x0:x1 - 1]
-        c1 = self._cost[1][y0:y1 - 1, x0:x1]
-        c2 = self._cost[2][y0:y1, x0:x1].copy()
-        c2[:, -1] = np.inf
-        c2[-1, :] = np.inf
-        c3 = self._cost[3][y0:y1, x0:x1].copy()
-        c3[:, -1] = np.inf
-        c3[0, :] = np.inf
-        skew_d = self._skew(h, w, False)
-        skew_a = self._skew(h, w, True)
-        nc = w + h - 1
-        C2 = np.full(h * nc, np.inf)
-        C2[skew_d] = c2.ravel()
-        C2 = C2.reshape(h, nc)[:-1]
-        C3 = np.full(h * nc, np.inf)
-        C3[skew_a] = c3.ravel()
-        C3 = C3.reshape(h, nc)[1:]
-        rows = _LineCosts(c0.T)  # lines along x: axis 0 of the transposed view
-        cols = _LineCosts(c1)
-        diag = _LineCosts(C2) if self.diagonal else None
-        anti = _LineCosts(C3) if self.diagonal else None
-        buf = np.empty(h * nc)
+        layouts, line_of = self._lines(h, w)
+        pad = h * w
+        Dw = np.empty(pad + 1)
+        Dw[:pad] = D.ravel()
+        Dw[pad] = np.inf
+        orients = [0, 1, 2, 3] if self.diagonal else [0, 1]
+        lines = []
+        for o in orients:
+            L = layouts[o]
+            cw = np.empty(pad + 1)
+            cw[:pad] = self._cost[o][y0:y1, x0:x1].ravel()
+            cw[pad] = np.inf
+            # the edge between consecutive positions k, k+1 is stored at the first cell,
+            # except for the anti-diagonal layout, whose rows run the other way
+            src = L[1:] if o == 3 else L[:-1]
+            C = cw[src]
+            C[(L[:-1] == pad) | (L[1:] == pad)] = np.inf
+            lines.append(_LineCosts(C))
+        dirty = [np.ones(pad + 1, dtype=bool) for _ in orients]
+        for d_ in dirty:
+            d_[pad] = False
         for _ in range(10 * (h + w) + 10):
             st.sweeps += 1
-            improved = False
-            improved |= rows.relax(D.T)
-            improved |= cols.relax(D)
-            if diag is not None:
-                buf.fill(np.inf)
-                buf[skew_d] = D.ravel()
-                B = buf.reshape(h, nc)
-                if diag.relax(B):
-                    improved = True
-                    D[...] = buf[skew_d].reshape(h, w)
-                buf.fill(np.inf)
-                buf[skew_a] = D.ravel()
-                B = buf.reshape(h, nc)
-                if anti.relax(B):
-                    improved = True
-                    D[...] = buf[skew_a].reshape(h, w)
-            if not improved:
+            any_dirty = False
+            for k, o in enumerate(orients):
+                cells = np.flatnonzero(dirty[k])
+                if len(cells) == 0:
+                    continue
+                any_dirty = True
+                L = layouts[o]
+                lc = lines[k]
+                nl = L.shape[1]
+                flags = np.zeros(nl, dtype=bool)
+                flags[line_of[o][cells]] = True
+                dirty[k][:] = False
+                dirty[k][pad] = False
+                if flags.sum() > 0.6 * nl:
+                    idx = L
+                    imp = lc.relax_gather(Dw, idx, None)
+                else:
+                    sel = np.flatnonzero(flags)
+                    idx = L[:, sel]
+                    imp = lc.relax_gather(Dw, idx, sel)
+                if imp is not None and len(imp):
+                    for k2 in range(len(orients)):
+                        if k2 != k:
+                            dirty[k2][imp] = True
+            if not any_dirty:
                 break
+        D[...] = Dw[:pad].reshape(h, w)
 
     def _parents(self, y0: int, y1: int, x0: int, x1: int) -> None:
         """Parent direction (argmin neighbour) of every cell in the window."""
@@ -714,7 +742,7 @@ class DistanceField:
 
 
 class _LineCosts:
-    """Precomputed prefix costs for relaxing lines along axis 0 of an (n, m) array."""
+    """Precomputed prefix costs for relaxing lines along axis 0 of an (n, m) layout."""
 
     def __init__(self, C: np.ndarray):
         n1, m = C.shape
@@ -727,36 +755,48 @@ class _LineCosts:
         self.P = P
         self.Pmax = float(P[-1].max()) if P.size else 0.0
 
-    def relax(self, D: np.ndarray) -> bool:
-        """One forward and one backward segmented sweep, in place; True if anything improved.
-
-        Within a segment (a run of traversable edges) the best value reachable from behind is
-        ``min_j<=i (D[j] + P[i] - P[j])``: a prefix minimum of ``D - P``. Segments are kept
-        apart by offsetting each by a multiple of BIG (bigger than any value), so one
-        ``np.minimum.accumulate`` call handles every line and segment at once.
-        """
+    def relax_gather(self, Dw: np.ndarray, idx: np.ndarray, sel):
+        """Relax the lines ``idx`` (window-flat indices, all lines if ``sel`` is None) of the
+        flat window values ``Dw`` in place; returns the flat indices that improved."""
+        D = Dw[idx]
         if D.shape[0] < 2:
-            return False
-        fin = np.isfinite(D)
-        if not fin.any():
-            return False
-        dmax = float(D.max(where=fin, initial=0.0))
-        big = 2.0 ** math.ceil(math.log2(2.0 * (dmax + self.Pmax) + 2.0))
-        off = self.seg * big
-        F = D - self.P
-        F -= off
-        np.minimum.accumulate(F, axis=0, out=F)
-        F += off
-        F += self.P
-        Bk = D + self.P
-        Bk += off
-        Bk = np.minimum.accumulate(Bk[::-1], axis=0)[::-1]
-        Bk -= off
-        Bk -= self.P
-        np.minimum(F, Bk, out=F)
-        # a value carried across a segment break is >= big - Pmax: not a real path
-        better = (F < D - _TOL * (1.0 + np.where(fin, D, 0.0))) & (F <= dmax + self.Pmax + 1.0)
-        if not better.any():
-            return False
-        np.copyto(D, F, where=better)
-        return True
+            return None
+        seg = self.seg if sel is None else self.seg[:, sel]
+        P = self.P if sel is None else self.P[:, sel]
+        better, F = _relax(D, seg, P, self.Pmax)
+        if better is None:
+            return None
+        imp = idx[better]
+        Dw[imp] = F[better]
+        return imp
+
+
+def _relax(D: np.ndarray, seg: np.ndarray, P: np.ndarray, Pmax: float):
+    """One forward and one backward segmented sweep along axis 0.
+
+    Within a segment (a run of traversable edges) the best value reachable from behind is
+    ``min_j<=i (D[j] + P[i] - P[j])``: a prefix minimum of ``D - P``. Segments are kept apart
+    by offsetting each by a multiple of BIG (more than any value), so one
+    ``np.minimum.accumulate`` call handles every line and segment at once. Returns
+    (improved mask, new values) or (None, None).
+    """
+    fin = np.isfinite(D)
+    if not fin.any():
+        return None, None
+    dmax = float(D.max(where=fin, initial=0.0))
+    big = 2.0 ** math.ceil(math.log2(2.0 * (dmax + Pmax) + 2.0))
+    S = seg * big
+    S += P
+    F = D - S
+    np.minimum.accumulate(F, axis=0, out=F)
+    F += S
+    Bk = D + S
+    Bk = np.minimum.accumulate(Bk[::-1], axis=0)[::-1]
+    Bk -= S
+    np.minimum(F, Bk, out=F)
+    # a value carried across a segment break is >= big - Pmax: not a real path
+    better = F < D - _TOL * (1.0 + np.where(fin, D, 0.0))
+    better &= F <= dmax + Pmax + 1.0
+    if not better.any():
+        return None, None
+    return better, F

@@ -108,7 +108,8 @@ def main(argv=None) -> int:
     speed_table(args.mocap, 1 if args.quick else 3)
     files = humanoid_files(args.mocap, args.quick)
     hdr = (f"{'file':44} {'frames':>6} {'ms':>6} | {'mean':>5} {'p95':>5} {'skate':>6} {'pen':>6} "
-           f"{'path':>5} {'ok':>3} | naive: {'mean':>5} {'p95':>5} {'skate':>6} {'pen':>6} {'path':>5} {'ok':>3}")
+           f"{'path':>5} {'twist':>5} {'ok':>3} | naive: {'mean':>5} {'p95':>5} {'skate':>6} {'pen':>6} {'path':>5} "
+           f"{'twist':>5} {'ok':>3}")
     print(hdr)
     print("-" * len(hdr))
     rows, nrows, refused = [], [], []
@@ -132,7 +133,8 @@ def main(argv=None) -> int:
 
         def fmt(x):
             return (f"{x['bone_dir_mean_deg']:5.2f} {x['bone_dir_p95_deg']:5.1f} {100 * x['skate_share']:5.1f}% "
-                    f"{100 * x['penetration_share']:5.1f}% {x['root_path_ratio']:5.2f} {'yes' if x['satisfactory'] else 'NO':>3}")
+                    f"{100 * x['penetration_share']:5.1f}% {x['root_path_ratio']:5.2f} {x['orientation_mean_deg']:5.1f} "
+                    f"{'yes' if x['satisfactory'] else 'NO':>3}")
         print(f"{rel[:44]:44} {mt['frames']:6d} {ms:6.0f} | {fmt(mt)} | naive: {fmt(nv)}")
 
     def totals(rs, label):
@@ -146,10 +148,11 @@ def main(argv=None) -> int:
         pen = np.average([r["penetration_share"] for r in rs], weights=frames)
         ratios = [r["root_path_ratio"] for r in rs]
         bad = sum(not r["satisfactory"] for r in rs)
+        orient = np.average([r["orientation_mean_deg"] for r in rs], weights=frames)
         print(f"{label:10} files {len(rs):3d}  frame-weighted mean {mean:5.2f} deg | worst file p95 "
               f"{p95w:5.1f} deg | skating {100 * skate:5.2f}% of {int(cf.sum())} contact frames | "
               f"penetration {100 * pen:5.2f}% | path ratio {min(ratios):.2f}-{max(ratios):.2f} | "
-              f"unsatisfactory {bad}")
+              f"unsatisfactory {bad} | twist (info) {orient:4.1f} deg")
     print()
     print("TOTALS (targets: mean <= %.0f deg, p95 <= %.0f deg, skate <= %.0f%%, penetration <= %.0f%%, ratio %.1f-%.1f)"
           % (TARGETS["bone_dir_mean_deg"], TARGETS["bone_dir_p95_deg"], 100 * TARGETS["skate_share"],

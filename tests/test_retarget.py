@@ -174,3 +174,59 @@ def test_builtin_library_clips_are_rig_bvhs():
         assert info["source_trial"].startswith("CMU ")
     assert library.clip_info("walk")["stride_length_m"] > 0.5
     assert library.clip_info("turn_left")["turn_deg"] > 45 > -45 > library.clip_info("turn_right")["turn_deg"]
+
+
+def _re_rest(m, q):
+    """Same world motion, but the OFFSET rest pose rotated by q (e.g. lying along X)."""
+    lq = m.local_rotations()
+    roots = m.parents < 0
+    new = rot.qmul(rot.qmul(q[None, None], lq), rot.qconj(q)[None, None])
+    new[:, roots] = rot.qmul(lq[:, roots], rot.qconj(q)[None, None])
+    offsets = rot.qrot(q[None], m.offsets)
+    ends = [None if j.end_site is None else rot.qrot(q, j.end_site) for j in m.joints]
+    return bvh.Motion.from_arrays(m.names, m.parents, offsets, new, m.local_positions()[:, 0],
+                                  m.frame_time, end_sites=ends)
+
+
+def test_rest_pose_lying_along_x_gives_the_same_motion():
+    m = bvh.normalize(bvh.read_bvh(f"{MOCAP}/cmu/02_01.bvh"))
+    lying = _re_rest(m, rot.qfrom_axis_angle(np.array([0.0, 0, 1]), np.radians(-90)))
+    assert np.allclose(lying.world_positions(), m.world_positions(), atol=1e-6)
+    a = rt.retarget(m, options=rt.RetargetOptions(rest="bind"))
+    b = rt.retarget(lying, options=rt.RetargetOptions(rest="bind"))
+    assert b.metrics["bone_dir_mean_deg"] < 3.0
+    assert np.abs(a.world_positions - b.world_positions).max() < 0.03
+
+
+def test_a_pose_rest_gives_the_same_motion():
+    """Arms resting 40 degrees down (A-pose) instead of the T-pose: same result."""
+    m = bvh.normalize(bvh.read_bvh(f"{MOCAP}/cmu/02_01.bvh"))
+    lq = m.local_rotations()
+    offsets = m.offsets.copy()
+    ends = [None if j.end_site is None else j.end_site.copy() for j in m.joints]
+    parents = m.parents
+    for arm, sign in (("LeftArm", -1.0), ("RightArm", 1.0)):
+        k = m.index(arm)
+        q = rot.qfrom_axis_angle(np.array([0.0, 0, 1]), sign * np.radians(40))
+        desc = [i for i in range(len(parents)) if i != k and k in _ancestors(parents, i)]
+        lq[:, k] = rot.qmul(lq[:, k], rot.qconj(q)[None])
+        for d in desc:
+            lq[:, d] = rot.qmul(rot.qmul(q[None], lq[:, d]), rot.qconj(q)[None])
+            offsets[d] = rot.qrot(q, offsets[d])
+            if ends[d] is not None:
+                ends[d] = rot.qrot(q, ends[d])
+    apose = bvh.Motion.from_arrays(m.names, parents, offsets, lq, m.local_positions()[:, 0],
+                                   m.frame_time, end_sites=ends)
+    assert np.allclose(apose.world_positions(), m.world_positions(), atol=1e-6)
+    a = rt.retarget(m, options=rt.RetargetOptions(rest="bind"))
+    b = rt.retarget(apose, options=rt.RetargetOptions(rest="bind"))
+    assert b.metrics["bone_dir_mean_deg"] < 3.0
+    assert np.abs(a.world_positions - b.world_positions).max() < 0.03
+
+
+def _ancestors(parents, i):
+    out = []
+    while parents[i] >= 0:
+        i = int(parents[i])
+        out.append(i)
+    return out

@@ -146,6 +146,13 @@ class DownloadManager:
         _tag_redraw()
         return False
 
+    def shutdown(self, wait: float = 2.0) -> None:
+        """At interpreter exit: stop the worker without touching bpy."""
+        job = self.job
+        if job is not None:
+            job.cancel.set()
+            job.thread.join(wait)
+
     def cancel(self, wait: float = 5.0) -> bool:
         job = self.job
         if job is None:

@@ -166,14 +166,15 @@ class VoiceController:
         settings.status = ""
         return self.session
 
-    def stop(self, scene=None) -> bool:
+    def stop(self, scene=None, timers: bool = True) -> bool:
         """Stop listening (thread joined, timer removed). Safe to call when not listening.
 
         ``scene``: also clear its sidebar state (not done from handlers, where data is going).
+        ``timers=False`` at interpreter exit, when bpy may already be gone.
         """
         with self._lock:
             session, self.session = self.session, None
-        if bpy.app.timers.is_registered(drain_timer):
+        if timers and bpy.app.timers.is_registered(drain_timer):
             bpy.app.timers.unregister(drain_timer)
         if session is None:
             return False
@@ -262,7 +263,8 @@ def _stop_before_load(*_args):
 
 
 def _stop_at_exit():
-    controller.stop()
+    controller.stop(timers=False)
+    model_download.downloads.shutdown()
 
 
 def _report_error(op, context, err) -> set:

@@ -506,3 +506,35 @@ def test_addon_works_without_sounddevice_vosk_pocketsphinx(addon):
     assert "sounddevice" in problems or "PortAudio" in problems
     error = next(line for line in out.splitlines() if line.startswith("START_ERROR"))
     assert "pocketsphinx" in error
+
+
+_EXIT_SCRIPT = r"""
+import atexit, sys, threading
+def report():  # registered first, so it runs after the add-on's own exit hook (LIFO)
+    alive = [t.name for t in threading.enumerate() if t is not threading.main_thread()
+             and t.is_alive() and t.name != "voice_anim model download"]
+    print("ALIVE_AT_EXIT", alive, flush=True)
+atexit.register(report)
+import bpy, addon_utils
+addon_utils.enable({addon!r}, default_set=True)
+scene = bpy.context.scene
+settings = scene.voice_anim.voice
+settings.source = 'WAV_FILE'
+settings.wav_path = {wav!r}
+settings.wav_realtime = True
+before = set(threading.enumerate())
+assert bpy.ops.voiceanim.start_listening() == {{'FINISHED'}}
+print("STARTED", [t.name for t in threading.enumerate() if t not in before], flush=True)
+sys.exit(0)  # quit while listening, without Stop Listening or unregister
+"""
+
+
+def test_exit_while_listening_stops_the_thread(addon, tmp_path):
+    wav = quiet_wav(tmp_path / "quiet.wav", seconds=120)
+    code = _EXIT_SCRIPT.format(addon=addon, wav=str(wav))
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=dict(os.environ), cwd=str(ROOT), timeout=90)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    started = next(l for l in proc.stdout.splitlines() if l.startswith("STARTED"))
+    assert started != "STARTED []"
+    assert "ALIVE_AT_EXIT []" in proc.stdout, proc.stdout

@@ -1,5 +1,97 @@
-"""Sidebar sub-panel of this feature (placeholder until the feature lands)."""
-import bpy
+"""Sidebar "Retarget" sub-panel (+ its "Mapping" child): import, retarget, mapping table, export.
 
-classes = ()
+Only draws; every action is an operator of ``operators/retarget.py``. The mapping table is
+``Scene.voice_anim.retarget.mapping_items`` shown in a UIList (rig joint -> editable source
+joint).
+"""
+import bpy
+from bpy.types import Panel, UIList
+
+from .main import VoiceAnimPanel
+
+
+def _is_character(obj) -> bool:
+    return obj is not None and obj.type == 'ARMATURE' and obj.voice_anim.rig.is_character
+
+
+class VOICEANIM_UL_mapping(UIList):
+    """Rig joint -> source joint rows of the mapping table"""
+
+    bl_idname = "VOICEANIM_UL_mapping"
+
+    def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index=0):
+        row = layout.row(align=True)
+        split = row.split(factor=0.42)
+        split.label(text=item.target, icon='BONE_DATA')
+        split.prop(item, "source", text="", emboss=True,
+                   icon='NONE' if item.source else 'ERROR')
+
+
+class VOICEANIM_PT_retarget(VoiceAnimPanel, Panel):
+    bl_label = "Retarget"
+    bl_parent_id = "VOICEANIM_PT_main"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    def draw(self, context):
+        layout = self.layout
+        settings = context.scene.voice_anim.retarget
+        obj = context.active_object
+        col = layout.column(align=True)
+        col.operator("voiceanim.import_bvh", icon='IMPORT')
+        col.operator("voiceanim.retarget_armature", icon='ARMATURE_DATA')
+        box = layout.box()
+        box.label(text="Defaults", icon='PREFERENCES')
+        box.prop(settings, "mapping_mode")
+        if settings.mapping_mode == 'PRESET':
+            box.prop(settings, "preset")
+        elif settings.mapping_mode == 'JSON':
+            box.prop(settings, "mapping_file")
+        box.prop(settings, "timing")
+        row = box.row(align=True)
+        row.prop(settings, "ik_legs", toggle=True)
+        row.prop(settings, "foot_lock", toggle=True)
+        row.prop(settings, "ik_arms", toggle=True)
+        if _is_character(obj):
+            box = layout.box()
+            box.label(text=obj.name, icon='OUTLINER_OB_ARMATURE')
+            ad = obj.animation_data
+            tracks = list(ad.nla_tracks) if ad is not None else []
+            if not tracks:
+                box.label(text="No clips yet: import a BVH")
+            for track in reversed(tracks[-8:]):
+                r = box.row(align=True)
+                r.prop(track, "mute", text="", emboss=False,
+                       icon='HIDE_ON' if track.mute else 'HIDE_OFF', invert_checkbox=False)
+                r.label(text=track.name, icon='ACTION')
+            row = box.row(align=True)
+            row.operator("voiceanim.export_clip_bvh", text="Export BVH", icon='EXPORT')
+            row.operator("voiceanim.export_clip_fbx", text="Export FBX", icon='EXPORT')
+
+
+class VOICEANIM_PT_retarget_mapping(VoiceAnimPanel, Panel):
+    bl_label = "Mapping"
+    bl_parent_id = "VOICEANIM_PT_retarget"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    def draw(self, context):
+        layout = self.layout
+        settings = context.scene.voice_anim.retarget
+        layout.prop(settings, "source_file")
+        row = layout.row(align=True)
+        row.operator("voiceanim.mapping_auto", icon='AUTO')
+        row.prop(settings, "preset", text="")
+        row.operator("voiceanim.mapping_preset", text="", icon='CHECKMARK')
+        if settings.mapping_source:
+            layout.label(text=f"For: {settings.mapping_source}", icon='INFO')
+        if len(settings.mapping_items):
+            layout.template_list("VOICEANIM_UL_mapping", "", settings, "mapping_items",
+                                 settings, "mapping_index", rows=8)
+        else:
+            layout.label(text="Auto Map or load a mapping to fill the table")
+        row = layout.row(align=True)
+        row.operator("voiceanim.mapping_load", icon='FILE_FOLDER')
+        row.operator("voiceanim.mapping_save", icon='FILE_TICK')
+
+
+classes = (VOICEANIM_UL_mapping, VOICEANIM_PT_retarget, VOICEANIM_PT_retarget_mapping)
 register, unregister = bpy.utils.register_classes_factory(classes)

@@ -104,18 +104,24 @@ def test_set_obstacles_diffs_the_list():
 
 def test_unreachable_target_goes_to_closest_reachable_cell():
     sim = make_sim()
-    ring = [ObstacleSpec("n", (3.0, 4.5), (4.0, 0.4)), ObstacleSpec("s", (3.0, 1.5), (4.0, 0.4)),
-            ObstacleSpec("w", (1.2, 3.0), (0.4, 3.4)), ObstacleSpec("e", (4.8, 3.0), (0.4, 3.4))]
+    ring = [ObstacleSpec("n", (1.5, 3.0), (4.0, 0.4)), ObstacleSpec("s", (1.5, 0.0), (4.0, 0.4)),
+            ObstacleSpec("w", (-0.3, 1.5), (0.4, 3.4)), ObstacleSpec("e", (3.3, 1.5), (0.4, 3.4))]
     sim.set_obstacles(ring)
-    sim.set_targets({"target": (3.0, 3.0)})  # inside a closed ring
+    sim.set_targets({"target": (1.5, 1.5)})  # inside a closed ring
     sim.add_character("a", (-4.0, -4.0))
     sim.apply({"action": "go_to", "target": "target"})
     run(sim, 400, ring)
     st = sim.states()[0]
     assert "unreachable" in st.status and "stopped at closest reachable cell" in st.status
-    assert st.clip == "idle"
+    assert st.clip == "idle" and st.speed == 0.0
     # it stopped next to the ring, as close to the target as it can get
-    assert math.hypot(st.position[0] - 3.0, st.position[1] - 3.0) < 3.0
+    assert math.hypot(st.position[0] - 1.5, st.position[1] - 1.5) < 2.5 + 0.3  # wall + border
+    # the ring opens (north wall gone): it walks on to the real target
+    sim.set_obstacles(ring[1:])
+    run(sim, 400, ring[1:])
+    st = sim.states()[0]
+    assert st.status.startswith("arrived at target"), st.status
+    assert math.hypot(st.position[0] - 1.5, st.position[1] - 1.5) <= sim.config.arrive_distance
 
 
 def test_obstacle_dropped_onto_a_character_it_steps_out():

@@ -170,6 +170,7 @@ class Simulation:
         self._goal_key: list[tuple | None] = []
         self._active_key: list[tuple | None] = []
         self._fallback_version: list[int] = []
+        self._fallback_time = np.zeros(n0)
         self._play: list[str | None] = []
         self._status: list[str] = []
         self._clips: list[str] = []
@@ -215,6 +216,7 @@ class Simulation:
         self._goal_key.append(None)
         self._active_key.append(None)
         self._fallback_version.append(-1)
+        self._fallback_time = np.append(self._fallback_time, -np.inf)
         self._play.append(None)
         self._status.append(status)
         self._clips.append("idle")
@@ -725,14 +727,28 @@ class Simulation:
         stop_at = np.full((n, 2), np.nan)  # don't overshoot these points this step
         # -- goal seekers, grouped by goal so each field is shared ---------------------------
         groups: dict[tuple, list[int]] = {}
+        keep = set()
         for i in np.nonzero(mode == GOAL)[0]:
-            fv = self._fallback_version[i]
-            if fv != -1 and fv != self.plan_version:  # the map changed: try the real goal
-                self._active_key[i] = self._goal_key[i]
-                self._fallback_version[i] = -1
+            real = self._goal_key[i]
+            if self._active_key[i] != real:
+                # heading for the closest reachable cell: back to the real goal as soon as the
+                # map lets it through; look for a better fallback when the map changed
+                keep.add(real)
+                rf = self._fields.get(real)
+                if rf is not None and self._field_version.get(real) != self.plan_version:
+                    cell, _, _ = self._goal_point(real)
+                    if cell is not None:
+                        rf = self._field_for(real, cell)
+                if rf is not None and math.isfinite(rf.distances[cy[i], cx[i]]):
+                    self._active_key[i] = real
+                    self._fallback_version[i] = -1
+                elif (self._fallback_version[i] != self.plan_version
+                      and self.time - self._fallback_time[i] >= 1.0):
+                    self._active_key[i] = real  # recomputed below
+                    self._fallback_version[i] = -1
             groups.setdefault(self._active_key[i], []).append(int(i))
         for key in list(self._fields):
-            if key not in groups:
+            if key not in groups and key not in keep:
                 del self._fields[key]
         for key, members in groups.items():
             I = np.array(members)
@@ -768,13 +784,14 @@ class Simulation:
                 if follow:
                     self._status[i] = f"following {self._goal[i]} (close behind)"
                     continue
-                mode[i] = IDLE
-                self._arrived[i] = True
                 self._heading_target[i] = self._heading[i]
                 if key[0] == "point":
+                    # stays on its goal, standing: it walks on if the target opens up
                     self._status[i] = (f"target unreachable: stopped at closest reachable cell "
                                        f"{key[1]}")
                 else:
+                    mode[i] = IDLE
+                    self._arrived[i] = True
                     self._status[i] = f"arrived at {self._goal[i]}" + (
                         f" ({note})" if note else "")
             for k in np.nonzero(~np.isfinite(dist) & here & ~arrived)[0]:
@@ -782,6 +799,7 @@ class Simulation:
                 fb = self._closest_reachable((int(cx[i]), int(cy[i])), cell)
                 self._active_key[i] = ("point", fb)
                 self._fallback_version[i] = self.plan_version
+                self._fallback_time[i] = self.time
                 self._status[i] = f"target unreachable: going to the closest reachable cell {fb}"
             go = np.isfinite(dist) & here & ~arrived
             if not go.any():

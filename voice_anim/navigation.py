@@ -615,7 +615,7 @@ class Simulation:
             cxy = plan.cell_to_world(snapped)
         return snapped, np.array(cxy, dtype=np.float64), note
 
-    def _field_for(self, key: tuple, cell: tuple[int, int]) -> DistanceField:
+    def _field_for(self, key: tuple, cell: tuple[int, int], slack: int = 0) -> DistanceField:
         cfg = self.config
         f = self._fields.get(key)
         if f is None:
@@ -625,9 +625,8 @@ class Simulation:
             return f
         g = f.goals
         old = (int(g[0, 0]), int(g[0, 1])) if len(g) else None
-        # a followed character drags its field along only when it has moved a few cells,
+        # a followed character drags its field along only when it has moved ``slack`` cells,
         # so a walking leader does not cost a full recompute every frame
-        slack = 2 if key[0] == "follow" else 0
         moved = (old is None or max(abs(old[0] - cell[0]), abs(old[1] - cell[1])) > slack
                  or not self.plan.free[old[1], old[0]])
         if moved:
@@ -759,7 +758,13 @@ class Simulation:
                     if key[0] == "target" and "no longer exists" in note:
                         mode[i] = IDLE
                 continue
-            f = self._field_for(key, cell)
+            slack = 0
+            if key[0] == "follow":
+                # a far follower does not need the leader's exact cell: it re-aims at the
+                # leader directly once in sight; near, the field follows within 2 cells
+                gap = np.hypot(gpt[0] - pos[I, 0], gpt[1] - pos[I, 1]).min() / plan.cell_size
+                slack = max(2, int(0.25 * gap))
+            f = self._field_for(key, cell, slack)
             dist = f.distances[cy[I], cx[I]]
             eu = np.hypot(gpt[0] - pos[I, 0], gpt[1] - pos[I, 1])
             follow = key[0] == "follow"

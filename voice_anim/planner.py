@@ -151,21 +151,27 @@ class Grid:
     def clearance(self, radius: float) -> np.ndarray:
         """The safety border L: free cells within ``radius`` (world units) of a blocked cell,
         as an (height, width) bool mask."""
-        r = int(math.floor(radius / self.cell_size + 1e-9))
+        rc = radius / self.cell_size
+        r = int(math.floor(rc + 1e-9))
         blocked = ~self.free
         out = np.zeros_like(blocked)
         if r <= 0 or not blocked.any():
             return out
         H, W = blocked.shape
+        # a disc is a stack of horizontal runs: dilate each row by the run's half-width with a
+        # prefix count, then shift it by the run's row offset
+        count = np.zeros((H, W + 1), dtype=np.int32)
+        np.cumsum(blocked, axis=1, out=count[:, 1:])
+        xs = np.arange(W)
         for dy in range(-r, r + 1):
-            for dx in range(-r, r + 1):
-                if dx * dx + dy * dy > (radius / self.cell_size) ** 2 + 1e-9:
-                    continue
-                # out[y, x] |= blocked[y + dy, x + dx]
-                ys, ye = max(0, -dy), min(H, H - dy)
-                xs, xe = max(0, -dx), min(W, W - dx)
-                if ys < ye and xs < xe:
-                    out[ys:ye, xs:xe] |= blocked[ys + dy:ye + dy, xs + dx:xe + dx]
+            half = int(math.floor(math.sqrt(max(rc * rc - dy * dy, 0.0)) + 1e-9))
+            lo = np.clip(xs - half, 0, W)
+            hi = np.clip(xs + half + 1, 0, W)
+            row_hit = (count[:, hi] - count[:, lo]) > 0  # any blocked within +-half in the row
+            # out[y] |= row_hit[y + dy]
+            ys, ye = max(0, -dy), min(H, H - dy)
+            if ys < ye:
+                out[ys:ye] |= row_hit[ys + dy:ye + dy]
         return out & self.free
 
     # -- coordinates -------------------------------------------------------------------------

@@ -80,6 +80,7 @@ class Grammar:
     fillers: frozenset[str] = frozenset()      # words the text parser ignores ("please")
     synonyms: dict[str, str] = field(default_factory=dict)   # token -> canonical token
     runtime_slots: dict[str, str] = field(default_factory=dict)  # slot -> "names" | "clips"
+    garbage_words: list[str] = field(default_factory=list)   # filler vocabulary for rejection
     path: str | None = None
     _cache: dict = field(default_factory=dict, repr=False)
 
@@ -129,6 +130,15 @@ class Grammar:
     def words(self, extra_names: Iterable[str] = (), clips: Iterable[str] = ()) -> set[str]:
         """Every word of every phrase: what the recognizer's vocabulary must contain."""
         return {w for p in self.phrases(extra_names, clips) for w in p.split()}
+
+    def garbage(self, extra_names: Iterable[str] = (), clips: Iterable[str] = ()) -> list[str]:
+        """Common non-command words a recognizer may decode instead of a command (garbage model).
+
+        Words of the grammar itself are left out, so a garbage word in a hypothesis always
+        means "this was not a command".
+        """
+        words = self.words(extra_names, clips)
+        return [w for w in self.garbage_words if w not in words]
 
     # -- parsing -------------------------------------------------------------------------
     def normalize(self, text: str) -> str:
@@ -216,5 +226,6 @@ def load_grammar(lang: str, grammars_dir: str | Path | None = None) -> Grammar:
         fillers=frozenset(data.get("fillers", ())),
         synonyms=dict(data.get("synonyms", {})),
         runtime_slots=dict(data.get("runtime_slots", {})),
+        garbage_words=[str(w).lower() for w in data.get("garbage", ())],
         path=str(path),
     )

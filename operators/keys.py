@@ -40,7 +40,7 @@ __all__ = [
 INTERPOLATION = {'CONSTANT': 0, 'LINEAR': 1, 'BEZIER': 2}
 
 # Blender 4.4+ has layered actions (Action.slots); older versions only Action.fcurves.
-HAS_SLOTS = hasattr(bpy.types.Action, "slots")
+HAS_SLOTS = "slots" in bpy.types.Action.bl_rna.properties
 
 
 def new_action(name: str, slot_name: str | None = None, id_type: str = 'OBJECT'):

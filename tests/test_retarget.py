@@ -51,7 +51,7 @@ def test_locked_axes_zero_and_knees_bend_one_way(walk):
                 assert np.allclose(r.euler[:, j, k], 0.0, atol=1e-9), (joint.name, axis)
     for side in ("Left", "Right"):
         knee = r.euler[:, RIG.index(f"{side}_Shin"), 0]
-        assert knee.min() >= -1e-9 and knee.max() <= np.radians(155) + 1e-9
+        assert knee.min() >= -1e-9 and knee.max() <= np.radians(RIG.joints[RIG.index(f"{side}_Shin")].limits["X"][1]) + 1e-9
 
 
 def test_euler_matches_quaternions_and_is_continuous(walk):
@@ -230,3 +230,20 @@ def _ancestors(parents, i):
         i = int(parents[i])
         out.append(i)
     return out
+
+
+def test_joint_limits_hold_as_blender_decomposes_them():
+    """Blender's Limit Rotation constraint decomposes with the bone's order and keeps the triple
+    with the smaller |angles|; every limited angle must already be inside its range."""
+    r = rt.retarget(bvh.read_bvh(f"{MOCAP}/cmu/02_06.bvh"))  # bend over, scoop up: deep flexion
+    for j, joint in enumerate(RIG.joints):
+        if not joint.limits:
+            continue
+        e = rot.qto_euler(r.local_quaternions[:, j], joint.rotation_order)
+        alt = np.stack([e[:, 0] + np.pi, np.pi - e[:, 1], e[:, 2] + np.pi], -1)
+        alt = (alt + np.pi) % (2 * np.pi) - np.pi
+        e = np.where((np.abs(alt).sum(-1) < np.abs(e).sum(-1))[:, None], alt, e)
+        for k, axis in enumerate(joint.rotation_order):
+            if axis in joint.limits:
+                lo, hi = np.radians(joint.limits[axis])
+                assert e[:, k].min() >= lo - 1e-3 and e[:, k].max() <= hi + 1e-3, (joint.name, axis)

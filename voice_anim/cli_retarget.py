@@ -43,6 +43,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=float, metavar="F", help="resample to this frame rate")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     p.add_argument("--no-ik", action="store_true", help="skip leg IK and foot locking")
+    p.add_argument("--no-limits", action="store_true",
+                   help="let 3-DOF joints leave the rig's joint limits (knees/elbows still bend one way)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -94,14 +96,15 @@ def plan_outputs(files: list[str], out_dir: str, ext: str) -> list[str]:
     return out
 
 
-def retarget_file(path: str, mapping: str = "auto", fps: float | None = None, ik: bool = True):
+def retarget_file(path: str, mapping: str = "auto", fps: float | None = None, ik: bool = True,
+                  limits: bool = True):
     """Read + retarget one file -> (RetargetResult, seconds)."""
     from .bvh import read_bvh
     from .retarget import RetargetOptions, retarget
 
     t0 = time.perf_counter()
     motion = read_bvh(path)
-    opts = RetargetOptions(fps=fps, ik_legs=ik, foot_lock=ik)
+    opts = RetargetOptions(fps=fps, ik_legs=ik, foot_lock=ik, limits=limits)
     result = retarget(motion, mapping, opts)
     return result, time.perf_counter() - t0
 
@@ -120,7 +123,7 @@ def _work(job) -> dict:
 
         if os.path.exists(out_path) and not args["force"]:
             raise FileExistsError(f"{out_path} exists; use --force to overwrite it")
-        result, seconds = retarget_file(path, args["mapping"], args["fps"], args["ik"])
+        result, seconds = retarget_file(path, args["mapping"], args["fps"], args["ik"], args["limits"])
         entry.update(frames=result.n_frames, fps=round(1.0 / result.frame_time, 4),
                      mapping={"preset": result.mapping.preset, "method": result.mapping.method,
                               "joints": result.mapping.joints},
@@ -207,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     outs = plan_outputs(files, args.out, args.format)
     shared = {"mapping": _mapping_arg(args.mapping), "fps": args.fps, "force": args.force,
-              "format": args.format, "ik": not args.no_ik}
+              "format": args.format, "ik": not args.no_ik, "limits": not args.no_limits}
     jobs = [(f, o, shared) for f, o in zip(files, outs)]
     progress = _Progress(len(jobs), not args.quiet)
     entries = []

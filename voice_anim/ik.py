@@ -32,8 +32,12 @@ def two_bone_end(root, w_upper, c_quat, theta, len_upper, len_lower):
 
 
 def ccd_two_bone(root, w_upper, c_quat, theta, len_upper, len_lower, goal,
-                 limits=(0.0, np.radians(155.0)), iterations: int = 10, tol: float = 1e-4):
-    """Solve for (w_upper (N,4), theta (N,)) so the chain end reaches ``goal`` (N,3)."""
+                 limits=(0.0, np.radians(155.0)), iterations: int = 10, tol: float = 1e-4,
+                 clamp_upper=None):
+    """Solve for (w_upper (N,4), theta (N,)) so the chain end reaches ``goal`` (N,3).
+
+    ``clamp_upper(w_upper) -> w_upper``, if given, puts the upper bone back inside its joint
+    limits after every step, so the solution respects them (the hinge then does more work)."""
     w_upper = np.array(w_upper, float)
     theta = np.array(theta, float)
     c_quat = np.broadcast_to(np.asarray(c_quat, float), w_upper.shape)
@@ -54,4 +58,6 @@ def ccd_two_bone(root, w_upper, c_quat, theta, len_upper, len_lower, goal,
         knee, end = two_bone_end(root, w_upper, c_quat, theta, len_upper, len_lower)
         q = rot.qbetween(end - root, goal - root)
         w_upper = rot.qnormalize(rot.qmul(q, w_upper))
+        if clamp_upper is not None:
+            w_upper = clamp_upper(w_upper)
     return w_upper, theta

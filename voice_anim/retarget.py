@@ -32,8 +32,13 @@ Method (after the MakeWalk / Rokoko / Auto-Rig Pro common core, plus the paper b
    lifted by the same IK. The feet keep their world orientation.
 8. Quaternion hemisphere continuity and Euler unwrapping per joint.
 
+Joint limits: knees and elbows always bend one way; with ``RetargetOptions.limits`` (default)
+every limited joint, 3-DOF ones included, stays inside ``rig.limits`` exactly as Blender's Limit
+Rotation constraint (bone order, smaller-|angles| triple) would clamp it, so the pose Blender
+shows is the pose computed and measured here; the leg CCD respects the thigh limits too.
+
 Additions beyond the shared API: ``RetargetOptions`` also has ``ground``, ``blend_seconds``,
-``units``, ``up`` and ``compute_metrics``; ``RetargetResult`` also carries ``world_rotations``
+``units``, ``up``, ``limits`` and ``compute_metrics``; ``RetargetResult`` also carries ``world_rotations``
 (F,16,4 bone frames in world), ``tails`` (F,16,3), ``source_path``, ``rest_used`` ('bind' or
 'first_frame') and ``scale`` (rig leg length / source leg length). ``source_skeleton()`` exposes
 the per-rig-joint source heads/tails/directions used by the solve and the metrics.
@@ -80,6 +85,7 @@ class RetargetOptions:
     units: str = "auto"  # passed to bvh.normalize
     up: str = "auto"
     compute_metrics: bool = True
+    limits: bool = True  # keep 3-DOF joints inside rig.limits too (as the Blender rig's constraints do)
 
 
 @dataclass
@@ -295,11 +301,12 @@ def _best_first_angle(v: np.ndarray, second_axis: str, beta: np.ndarray) -> np.n
     return np.arctan2(w[:, 2], w[:, 1])
 
 
-def _project(P: np.ndarray, joint, v_local: np.ndarray) -> np.ndarray:
+def _project(P: np.ndarray, joint, v_local: np.ndarray, limits_3dof: bool = True) -> np.ndarray:
     """Euler angles (N,3) in the joint's applied order, restricted to its DOF and limits, with
     the bone direction corrected towards ``v_local`` (source direction in the rest frame).
 
-    * 3 DOF: exact (no projection needed).
+    * 3 DOF: exact, or clamped to the joint limits the way Blender's Limit Rotation constraint
+      does (``limits_3dof``).
     * 'XZ' (X then Z, e.g. neck, hand): both angles set in closed form so the bone points along
       the source bone, then clamped to the limits (X re-solved after a Z clamp).
     * 'XY' (X then a twist Y about the rest bone axis, e.g. head, foot): Y is the projected twist
@@ -311,6 +318,16 @@ def _project(P: np.ndarray, joint, v_local: np.ndarray) -> np.ndarray:
     e = rot.qto_euler(P, order)
     free = np.array([a in joint.dof for a in order])
     if len(joint.dof) == 3:
+        if not joint.limits or not limits_3dof:
+            return e
+        # Blender's Limit Rotation decomposes with the bone's order, keeps the equivalent triple
+        # with the smaller sum of |angles|, and clamps: do the same so the pose Blender shows is
+        # the pose computed here
+        alt = _wrap(np.stack([e[:, 0] + np.pi, np.pi - e[:, 1], e[:, 2] + np.pi], axis=-1))
+        e = np.where((np.abs(alt).sum(-1) < np.abs(e).sum(-1))[:, None], alt, e)
+        for k, a in enumerate(order):
+            if a in joint.limits:
+                e[:, k] = _limit(joint, a, e[:, k])
         return e
     # of the two equivalent Euler triples keep the one whose locked axes are nearest zero
     alt = np.stack([e[:, 0] + np.pi, np.pi - e[:, 1], e[:, 2] + np.pi], axis=-1)
@@ -409,7 +426,8 @@ class _Solver:
             return rot.qmul(self.rest_q[j], p)
         return rot.qmul(rot.qmul(w_parent, self.c[j]), p)
 
-    def solve_joint(self, j: int, w_parent, w_des: np.ndarray, d_des: np.ndarray):
+    def solve_joint(self, j: int, w_parent, w_des: np.ndarray, d_des: np.ndarray,
+                    limits_3dof: bool = True):
         """-> (euler (N,3) applied order, local quat, world quat) for joint j."""
         joint = self.rig.joints[j]
         P = self.local_from_world(j, w_parent, w_des)
@@ -417,7 +435,7 @@ class _Solver:
             v_local = rot.qrot(rot.qconj(self.rest_q[j]), d_des)
         else:
             v_local = rot.qrot(rot.qconj(rot.qmul(w_parent, self.c[j])), d_des)
-        e = _project(P, joint, v_local)
+        e = _project(P, joint, v_local, limits_3dof)
         q = rot.qfrom_euler(e, joint.rotation_order)
         return e, q, self.world_from_local(j, w_parent, q)
 
@@ -522,7 +540,8 @@ def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
     local_q = np.empty((F, J, 4))
     world_q = np.empty((F, J, 4))
     for j, p in enumerate(rig.parents):
-        e, q, w = solver.solve_joint(j, None if p < 0 else world_q[:, p], w_des[:, j], d_src[:, j])
+        e, q, w = solver.solve_joint(j, None if p < 0 else world_q[:, p], w_des[:, j], d_src[:, j],
+                                     opts.limits)
         euler_app[:, j], local_q[:, j], world_q[:, j] = e, q, w
 
     # root translation, scaled; ground alignment after contacts are known
@@ -619,14 +638,21 @@ def _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads, tails, contac
         wt = world_q[active, kt]
         theta = euler_app[active, ks, rig.joints[ks].rotation_order.index("X")]
         lo, hi = rig.joints[ks].limits.get("X", (0.0, 155.0))
+        p_hip_act = world_q[active, rig.parents[kt]]
+
+        def clamp(w, _j=kt, _p=p_hip_act):
+            e = _project(solver.local_from_world(_j, _p, w), rig.joints[_j], None, True)
+            return solver.world_from_local(_j, _p, rot.qfrom_euler(e, rig.joints[_j].rotation_order))
+
         w_new, th_new = ik_mod.ccd_two_bone(heads[active, kt], wt, solver.c[ks], theta,
                                             rig.lengths[kt], rig.lengths[ks], goal[active],
-                                            limits=(np.radians(lo), np.radians(hi)))
+                                            limits=(np.radians(lo), np.radians(hi)),
+                                            clamp_upper=clamp if opts.limits else None)
         foot_world = world_q[active, kf]  # keep the foot's world orientation
         # thigh (3 DOF): exact
         p_hip = world_q[active, rig.parents[kt]]
         P = solver.local_from_world(kt, p_hip, w_new)
-        e = rot.qto_euler(P, rig.joints[kt].rotation_order)
+        e = _project(P, rig.joints[kt], None, opts.limits)  # 3 DOF: limits only
         euler_app[active, kt] = e
         local_q[active, kt] = rot.qfrom_euler(e, rig.joints[kt].rotation_order)
         world_q[active, kt] = solver.world_from_local(kt, p_hip, local_q[active, kt])

@@ -70,3 +70,15 @@ def test_fbx_without_bpy_is_a_clear_error(tmp_path):
                        timeout=300)
     assert r.returncode == 1
     assert "needs Blender's bpy" in r.stderr and "--format bvh works without it" in r.stderr
+
+
+def test_blend_format_through_the_addon_exporter(tmp_path):
+    """--format blend from the repository (pip bpy): the CLI loads the add-on package by path
+    and hands the results to operators/batch.py."""
+    r = subprocess.run([sys.executable, "-m", "voice_anim", "retarget", "--quiet", "--format", "blend",
+                        "--out", str(tmp_path), f"{MOCAP}/cmu/09_01.bvh"],
+                       cwd="/work/main", capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = tmp_path / "09_01.blend"
+    assert out.exists() and out.stat().st_size > 10_000
+    assert out.read_bytes()[:7] == b"BLENDER"

@@ -182,7 +182,10 @@ def _export_with_bpy(entries, fmt: str) -> None:
     pkg = __package__ or "voice_anim"
     parent = pkg.rpartition(".")[0]
     try:
-        batch = importlib.import_module(f"{parent}.operators.batch" if parent else "operators.batch")
+        if parent:  # loaded as part of the extension (bl_ext.user_default.voice_anim.voice_anim)
+            batch = importlib.import_module(f"{parent}.operators.batch")
+        else:  # run from the repository: load the add-on package by path so its relative imports work
+            batch = importlib.import_module(f"{_addon_package()}.operators.batch")
     except ImportError as exc:
         raise RuntimeError(f"--format {fmt}: the Blender exporter (operators/batch.py) is not "
                            f"available ({exc})") from None
@@ -192,6 +195,26 @@ def _export_with_bpy(entries, fmt: str) -> None:
     batch.export_results([e["_result"] for e in ok], [e["output"] for e in ok], fmt)
     for e in ok:
         e["status"] = "ok"
+
+
+def _addon_package(name: str = "voice_anim_addon") -> str:
+    """Import the repository root (the extension's package) under ``name``; return ``name``."""
+    if name in sys.modules:
+        return name
+    import importlib.util
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    init = os.path.join(root, "__init__.py")
+    if not os.path.exists(init):
+        raise ImportError(f"no add-on package at {root}")
+    spec = importlib.util.spec_from_file_location(name, init, submodule_search_locations=[root])
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        del sys.modules[name]
+        raise
+    return name
 
 
 def main(argv: list[str] | None = None) -> int:

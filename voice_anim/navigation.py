@@ -194,6 +194,9 @@ class Simulation:
         if len(self._names) and self._overlaps(xy):
             xy = self._free_spot_near(xy)
             status = f"start overlapped another character: moved to ({xy[0]:.2f}, {xy[1]:.2f})"
+            if self._overlaps(xy):
+                status = ("start overlaps another character and the grid has no room left: "
+                          "they will push apart")
         i = len(self._names)
         self._names.append(str(name))
         self._pos = np.vstack([self._pos, xy[None, :]])
@@ -542,14 +545,16 @@ class Simulation:
         r = self.config.radius
         x0, y0, x1, y1 = self.grid.extent
         reach = math.hypot(x1 - x0, y1 - y0)
-        for rad in np.arange(r, reach + r, 0.5 * r):
-            for a in np.linspace(0.0, 2 * math.pi, 16, endpoint=False):
-                p = np.array([xy[0] + rad * math.cos(a), xy[1] + rad * math.sin(a)])
-                if not (x0 <= p[0] <= x1 and y0 <= p[1] <= y1) or self._overlaps(p):
-                    continue
-                cx, cy = self.plan.world_to_cell(p)
-                if self.plan.free[cy, cx] or not self.plan.free.any():
-                    return p
+        # first a spot on a free planning cell, else any spot inside the grid
+        for need_free in (True, False):
+            for rad in np.arange(r, reach + r, 0.5 * r):
+                for a in np.linspace(0.0, 2 * math.pi, 16, endpoint=False):
+                    p = np.array([xy[0] + rad * math.cos(a), xy[1] + rad * math.sin(a)])
+                    if not (x0 <= p[0] <= x1 and y0 <= p[1] <= y1) or self._overlaps(p):
+                        continue
+                    cx, cy = self.plan.world_to_cell(p)
+                    if self.plan.free[cy, cx] or not need_free:
+                        return p
         return np.asarray(xy, dtype=np.float64)
 
     def _free_cells(self) -> np.ndarray:
@@ -1048,6 +1053,9 @@ class Simulation:
             np.add.at(new[:, 1], iu[hit], 0.5 * need * uy)
             np.add.at(new[:, 0], ju[hit], -0.5 * need * ux)
             np.add.at(new[:, 1], ju[hit], -0.5 * need * uy)
+            x0, y0, x1, y1 = self.plan.extent
+            new[:, 0] = np.clip(new[:, 0], x0, x1)
+            new[:, 1] = np.clip(new[:, 1], y0, y1)
         return new
 
 

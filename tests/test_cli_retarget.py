@@ -81,4 +81,4 @@ def test_blend_format_through_the_addon_exporter(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     out = tmp_path / "09_01.blend"
     assert out.exists() and out.stat().st_size > 10_000
-    assert out.read_bytes()[:7] == b"BLENDER"
+    assert out.read_bytes()[:7] == b"BLENDER" or out.read_bytes()[:4] == b"\x28\xb5\x2f\xfd"  # zstd-compressed

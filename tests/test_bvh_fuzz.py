@@ -2,9 +2,13 @@
 import numpy as np
 from hypothesis import HealthCheck, given, settings, strategies as st
 
+import os
+
 from voice_anim import bvh
 from voice_anim.errors import BVHError
 
+# VOICE_ANIM_FUZZ_EXAMPLES=5000 for a long run; the default keeps the test file fast
+N = int(os.environ.get("VOICE_ANIM_FUZZ_EXAMPLES", "150"))
 SEED = open("/work/shared/mocap/cmu/09_01.bvh", encoding="utf-8").read()[:6000]
 TOKENS = ["HIERARCHY", "ROOT", "JOINT", "End", "Site", "{", "}", "OFFSET", "CHANNELS", "6", "3",
           "0", "-1.5", ".25", "nan", "inf", "1e999", "Xrotation", "Yposition", "MOTION", "Frames:",
@@ -22,19 +26,19 @@ def _check(text):
     m.world_positions()
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=N, deadline=None, suppress_health_check=list(HealthCheck))
 @given(st.lists(st.sampled_from(TOKENS), max_size=200).map(" ".join))
 def test_token_soup(text):
     _check("HIERARCHY\n" + text)
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=N, deadline=None, suppress_health_check=list(HealthCheck))
 @given(st.integers(0, len(SEED) - 1), st.integers(0, 400), st.text(max_size=30))
 def test_mutated_real_file(pos, cut, insert):
     _check(SEED[:pos] + insert + SEED[pos + cut:])
 
 
-@settings(max_examples=80, deadline=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=max(1, N // 2), deadline=None, suppress_health_check=list(HealthCheck))
 @given(st.binary(max_size=2000))
 def test_random_bytes(data):
     _check(data)

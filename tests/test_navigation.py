@@ -393,3 +393,57 @@ def test_long_steps_are_split_and_never_cross_a_wall():
     assert "turned away" in st.status or st.position[1] != 0.0
     with pytest.raises(PlannerError, match="positive"):
         sim.step(0.0)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_random_commands_and_obstacles_never_crash_or_overlap(seed):
+    """Fuzz: random valid and invalid commands, obstacles appearing and vanishing, targets
+    jumping (also off the grid), long and short steps; only PlannerError may come out of
+    apply(), step() never raises, nobody overlaps or leaves the grid."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(24, 50))
+    cs = float(rng.choice([0.1, 0.25]))
+    g = Grid(n, n, cell_size=cs, origin=(-n * cs / 2, -n * cs / 2))
+    sim = Simulation(g, SimConfig(heading_mode=str(rng.choice(["smooth", "octant"]))))
+    if seed % 2:
+        sim.set_heights(np.cumsum(rng.random((n, n)) * 0.05, axis=1))
+    ext = n * cs / 2
+    for k in range(int(rng.integers(2, 7))):
+        sim.add_character(f"c{k}", tuple(rng.uniform(-ext * 1.2, ext * 1.2, 2)))
+    obstacles = []
+    targets = {"target": tuple(rng.uniform(-ext, ext, 2)), "b": tuple(rng.uniform(-ext, ext, 2))}
+    sim.set_targets(targets)
+    count = len(sim.characters)
+    actions = [{"action": "walk"}, {"action": "run"}, {"action": "stop"}, {"action": "faster"},
+               {"action": "slower"}, {"action": "undo"}, {"action": "add_obstacle"},
+               {"action": "remove_obstacle"}, {"action": "turn", "direction": "around"},
+               {"action": "go_to", "target": "target"}, {"action": "go_to", "target": "b"},
+               {"action": "go_to", "target": "nope"}, {"action": "follow", "character": 1},
+               {"action": "follow", "character": count + 1},
+               {"action": "select", "character": "all"},
+               {"action": "select", "character": int(rng.integers(1, count + 1))},
+               {"action": "play", "clip": "wave"}]
+    x0, y0, x1, y1 = g.extent
+    for step in range(150):
+        r = rng.random()
+        if r < 0.05:
+            obstacles = obstacles + [ObstacleSpec(f"o{step}", tuple(rng.uniform(-ext, ext, 2)),
+                                                  tuple(rng.uniform(0.1, ext, 2)),
+                                                  float(rng.uniform(0, 3)))]
+        elif r < 0.07 and obstacles:
+            obstacles = obstacles[1:]
+        elif r < 0.09:
+            targets["target"] = tuple(rng.uniform(-ext * 1.5, ext * 1.5, 2))
+            sim.set_targets(targets)
+        elif r < 0.25:
+            try:
+                sim.apply(actions[rng.integers(len(actions))])
+            except PlannerError:
+                pass
+        sim.set_obstacles(obstacles)
+        sim.step(float(rng.choice([DT, DT, 0.2])))
+        assert min_separation(sim) >= 2 * sim.config.radius - 1e-6
+        p = sim.positions
+        assert np.isfinite(p).all()
+        assert (p[:, 0] >= x0 - 1e-9).all() and (p[:, 0] <= x1 + 1e-9).all()
+        assert (p[:, 1] >= y0 - 1e-9).all() and (p[:, 1] <= y1 + 1e-9).all()

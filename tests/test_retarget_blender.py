@@ -112,11 +112,14 @@ def test_batch_goes_on_after_a_failing_file(blender, mocap, tmp_path):
     bpy = blender
     (tmp_path / "bad.bvh").write_text("not a bvh at all\n")
     shutil.copy(mocap / RUN, tmp_path / "good_run.bvh")
-    files = [{"name": "bad.bvh"}, {"name": "good_run.bvh"}]
+    shutil.copy(mocap / "cmu/09_08.bvh", tmp_path / "other_run.bvh")
+    files = [{"name": "good_run.bvh"}, {"name": "bad.bvh"}, {"name": "other_run.bvh"}]
     with pytest.raises(RuntimeError, match="bad.bvh"):
         bpy.ops.voiceanim.import_bvh(directory=str(tmp_path), files=files)
-    assert [a.name for a in bpy.data.actions] == ["good_run"]
+    assert sorted(a.name for a in bpy.data.actions) == ["good_run", "other_run"]
     assert len(_characters(bpy)) == 1
+    tracks = _characters(bpy)[0].animation_data.nla_tracks
+    assert [(t.name, t.mute) for t in tracks] == [("good_run", True), ("other_run", False)]
 
 
 def test_crab_is_refused_clearly(blender, mocap):
@@ -142,6 +145,46 @@ def test_retarget_armature_from_blender_bvh_import_matches_import_bvh(blender, m
     for f in (0, 100, res.n_frames - 1):
         got = _bone_heads(bpy, obj, scene.frame_start + f)
         np.testing.assert_allclose(got, res.world_positions[f] @ C.T, atol=2e-3)
+
+
+def test_retarget_armature_from_fbx_import(blender, mocap, tmp_path):
+    """A Mixamo clip through Blender's BVH importer, FBX exporter and FBX importer (bone rolls,
+    leaf bone lengths and object transform all change), then Retarget Selected Armature."""
+    bpy = blender
+    path = min((mocap / "mixamo").glob("*.bvh"), key=lambda p: p.stat().st_size)
+    bpy.ops.import_anim.bvh(filepath=str(path), update_scene_fps=True)
+    src = bpy.context.active_object
+    fbx = tmp_path / "clip.fbx"
+    assert bpy.ops.export_scene.fbx(filepath=str(fbx), use_selection=True, object_types={'ARMATURE'},
+                                    add_leaf_bones=False, bake_anim=True) == {'FINISHED'}
+    bpy.data.objects.remove(src)
+    assert bpy.ops.import_scene.fbx(filepath=str(fbx)) == {'FINISHED'}
+    src = next(o for o in bpy.data.objects if o.type == 'ARMATURE')
+    bpy.context.view_layer.objects.active = src
+    src.select_set(True)
+    assert bpy.ops.voiceanim.retarget_armature(timing='SOURCE') == {'FINISHED'}
+    obj = _characters(bpy)[0]
+    strip = obj.animation_data.nla_tracks[0].strips[0]
+    res = retarget.retarget(bvh.read_bvh(path))
+    assert strip.frame_end - strip.frame_start + 1 == res.n_frames
+    for f in (0, res.n_frames // 2, res.n_frames - 1):
+        got = _bone_heads(bpy, obj, int(strip.frame_start) + f)
+        np.testing.assert_allclose(got, res.world_positions[f] @ C.T, atol=0.05)
+
+
+def test_ui_classes_registered(blender):
+    bpy = blender
+    for name in ("VOICEANIM_PT_retarget", "VOICEANIM_PT_retarget_mapping", "VOICEANIM_UL_mapping",
+                 "VOICEANIM_OT_import_bvh", "VOICEANIM_OT_retarget_armature",
+                 "VOICEANIM_OT_mapping_auto", "VOICEANIM_OT_mapping_save", "VOICEANIM_OT_mapping_load",
+                 "VOICEANIM_OT_export_clip_bvh", "VOICEANIM_OT_export_clip_fbx"):
+        assert hasattr(bpy.types, name), name
+    assert bpy.types.VOICEANIM_PT_retarget.bl_parent_id == "VOICEANIM_PT_main"
+    assert bpy.types.VOICEANIM_PT_retarget.bl_category == "Voice Anim"
+    for op in ("import_bvh", "retarget_armature", "mapping_auto", "mapping_load"):
+        cls = getattr(bpy.types, "VOICEANIM_OT_" + op)
+        assert {'REGISTER', 'UNDO'} <= set(cls.bl_options), op
+        assert cls.__doc__ and len(cls.__doc__) > 20
 
 
 def test_retarget_armature_reads_hand_keys_without_frame_stepping(blender, addon):

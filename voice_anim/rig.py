@@ -84,7 +84,7 @@ def _leg(side: str, s: float) -> list[RigJoint]:
     x = 0.09 * s
     return [
         RigJoint(f"{side}_Thigh", "Hip", (x, 0.93, 0.0), (x, 0.50, 0.0), x_axis,
-                 "YZX", "YZX", {"Y": (-90.0, 90.0), "Z": (-80.0, 80.0), "X": (-160.0, 60.0)}),
+                 "YZX", "YZX", {"Y": (-90.0, 90.0), "Z": (-130.0, 130.0), "X": (-160.0, 90.0)}),
         RigJoint(f"{side}_Shin", f"{side}_Thigh", (x, 0.50, 0.0), (x, 0.08, 0.0), x_axis,
                  "XYZ", "X", {"X": (0.0, 160.0)}),
         RigJoint(f"{side}_Foot", f"{side}_Shin", (x, 0.08, 0.0), (x, 0.02, 0.17), x_axis,

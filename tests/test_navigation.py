@@ -447,3 +447,22 @@ def test_random_commands_and_obstacles_never_crash_or_overlap(seed):
         assert np.isfinite(p).all()
         assert (p[:, 0] >= x0 - 1e-9).all() and (p[:, 0] <= x1 + 1e-9).all()
         assert (p[:, 1] >= y0 - 1e-9).all() and (p[:, 1] <= y1 + 1e-9).all()
+
+
+def test_moving_target_is_reached_without_a_recompute_every_frame():
+    sim = make_sim(n=81, origin=(-10.0, -10.0))
+    sim.set_obstacles([ObstacleSpec("box", (0.0, 0.0), (2.0, 2.0))])
+    sim.add_character("a", (-8.0, -8.0))
+    sim.set_targets({"target": (8.0, -8.0)})
+    sim.apply({"action": "go_to", "target": "target"})
+    sim.step(DT)
+    field = next(iter(sim.fields().values()))
+    frames = 240
+    for k in range(1, frames + 1):  # the target is dragged across the scene while it walks
+        sim.set_targets({"target": (8.0, -8.0 + 16.0 * k / frames)})
+        sim.step(DT)
+    assert field.stats.updates < frames / 2  # re-goaled far fewer times than frames
+    run(sim, 300)
+    st = sim.states()[0]
+    assert st.status.startswith("arrived at target")
+    assert math.hypot(st.position[0] - 8.0, st.position[1] - 8.0) <= sim.config.arrive_distance

@@ -764,11 +764,13 @@ class Simulation:
                         mode[i] = IDLE
                 continue
             slack = 0
-            if key[0] == "follow":
-                # a far follower does not need the leader's exact cell: it re-aims at the
-                # leader directly once in sight; near, the field follows within 2 cells
+            if key[0] in ("follow", "target"):
+                # a moving goal (a walking leader, a target dragged in the viewport) costs a
+                # full recompute each time its cell moves. Far characters do not need its
+                # exact cell: they aim at the goal point itself once it is in sight, so the
+                # field is re-goaled only after the goal moved a quarter of the gap
                 gap = np.hypot(gpt[0] - pos[I, 0], gpt[1] - pos[I, 1]).min() / plan.cell_size
-                slack = max(2, int(0.25 * gap))
+                slack = max(2 if key[0] == "follow" else 0, int(0.25 * gap))
             f = self._field_for(key, cell, slack)
             dist = f.distances[cy[I], cx[I]]
             eu = np.hypot(gpt[0] - pos[I, 0], gpt[1] - pos[I, 1])

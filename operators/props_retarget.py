@@ -7,8 +7,8 @@ source the table was made for, and the defaults the import and "Retarget Selecte
 operators start from.
 """
 import bpy
-from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty,
-                       IntProperty, PointerProperty, StringProperty)
+from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, IntProperty,
+                       PointerProperty, StringProperty)
 from bpy.types import PropertyGroup
 
 MAPPING_MODES = (
@@ -86,10 +86,6 @@ class RetargetSceneSettings(PropertyGroup):
                             default=True)
     timing: EnumProperty(name="Timing", description="How source frames become scene frames",
                          items=TIMING_MODES, default='SCENE')
-    scale: FloatProperty(name="Extra Scale",
-                         description="Multiplies the root translation after the automatic "
-                                     "leg-length scaling (1 = automatic only)",
-                         default=1.0, min=0.01, max=100.0)
 
 
 classes = (VoiceAnimMappingEntry, RigObjectSettings, RetargetSceneSettings)

@@ -430,7 +430,8 @@ class VOICEANIM_OT_import_bvh(_RetargetOptionsMixin, Operator, ImportHelper):
 
     def invoke(self, context, event):
         self.defaults_from_scene(context)
-        return ImportHelper.invoke(self, context, event)
+        # dropped files (FileHandler) already carry a path: confirm with a popup of the options
+        return self.invoke_popup(context)
 
     def draw(self, context):
         self.draw_options(self.layout)
@@ -757,6 +758,19 @@ def export_fbx(path: str):
         bake_anim_force_startend_keying=True, bake_anim_simplify_factor=0.0)
 
 
+class VOICEANIM_FH_bvh(bpy.types.FileHandler):
+    """Drag and drop .bvh files into the 3D viewport to retarget them onto the character"""
+
+    bl_idname = "VOICEANIM_FH_bvh"
+    bl_label = "Voice Anim BVH"
+    bl_import_operator = "voiceanim.import_bvh"
+    bl_file_extensions = ".bvh"
+
+    @classmethod
+    def poll_drop(cls, context):
+        return context.area is not None and context.area.type == 'VIEW_3D'
+
+
 classes = (
     VOICEANIM_OT_import_bvh,
     VOICEANIM_OT_retarget_armature,
@@ -766,6 +780,7 @@ classes = (
     VOICEANIM_OT_mapping_load,
     VOICEANIM_OT_export_clip_bvh,
     VOICEANIM_OT_export_clip_fbx,
+    VOICEANIM_FH_bvh,
 )
 _register, _unregister = bpy.utils.register_classes_factory(classes)
 

@@ -177,7 +177,7 @@ def test_ui_classes_registered(blender):
     for name in ("VOICEANIM_PT_retarget", "VOICEANIM_PT_retarget_mapping", "VOICEANIM_UL_mapping",
                  "VOICEANIM_OT_import_bvh", "VOICEANIM_OT_retarget_armature",
                  "VOICEANIM_OT_mapping_auto", "VOICEANIM_OT_mapping_save", "VOICEANIM_OT_mapping_load",
-                 "VOICEANIM_OT_export_clip_bvh", "VOICEANIM_OT_export_clip_fbx"):
+                 "VOICEANIM_OT_export_clip_bvh", "VOICEANIM_OT_export_clip_fbx", "VOICEANIM_FH_bvh"):
         assert hasattr(bpy.types, name), name
     assert bpy.types.VOICEANIM_PT_retarget.bl_parent_id == "VOICEANIM_PT_main"
     assert bpy.types.VOICEANIM_PT_retarget.bl_category == "Voice Anim"

@@ -760,6 +760,16 @@ class _LineCosts:
         self.seg = seg
         self.P = P
         self.Pmax = float(P[-1].max()) if P.size else 0.0
+        self._big = None
+        self._S = None
+
+    def offsets(self, big: float) -> np.ndarray:
+        """``seg * big + P``, cached for the last ``big`` (a power of two, rarely changing)."""
+        if self._big != big:
+            self._S = self.seg * big
+            self._S += self.P
+            self._big = big
+        return self._S
 
     def relax_gather(self, Dw: np.ndarray, idx: np.ndarray, sel):
         """Relax the lines ``idx`` (window-flat indices, all lines if ``sel`` is None) of the
@@ -767,9 +777,15 @@ class _LineCosts:
         D = Dw[idx]
         if D.shape[0] < 2:
             return None
-        seg = self.seg if sel is None else self.seg[:, sel]
-        P = self.P if sel is None else self.P[:, sel]
-        better, F = _relax(D, seg, P, self.Pmax)
+        fin = np.isfinite(D)
+        if not fin.any():
+            return None
+        dmax = float(D.max(where=fin, initial=0.0))
+        big = 2.0 ** math.ceil(math.log2(2.0 * (dmax + self.Pmax) + 2.0))
+        S = self.offsets(big)
+        if sel is not None:
+            S = S[:, sel]
+        better, F = _relax(D, S, dmax + self.Pmax + 1.0)
         if better is None:
             return None
         imp = idx[better]
@@ -777,22 +793,16 @@ class _LineCosts:
         return imp
 
 
-def _relax(D: np.ndarray, seg: np.ndarray, P: np.ndarray, Pmax: float):
+def _relax(D: np.ndarray, S: np.ndarray, limit: float):
     """One forward and one backward segmented sweep along axis 0.
 
     Within a segment (a run of traversable edges) the best value reachable from behind is
     ``min_j<=i (D[j] + P[i] - P[j])``: a prefix minimum of ``D - P``. Segments are kept apart
-    by offsetting each by a multiple of BIG (more than any value), so one
-    ``np.minimum.accumulate`` call handles every line and segment at once. Returns
+    by offsetting each by a multiple of BIG (more than any value): ``S = seg * BIG + P``, so
+    one ``np.minimum.accumulate`` call handles every line and segment at once. Values above
+    ``limit`` were carried across a segment break and are not real paths. Returns
     (improved mask, new values) or (None, None).
     """
-    fin = np.isfinite(D)
-    if not fin.any():
-        return None, None
-    dmax = float(D.max(where=fin, initial=0.0))
-    big = 2.0 ** math.ceil(math.log2(2.0 * (dmax + Pmax) + 2.0))
-    S = seg * big
-    S += P
     F = D - S
     np.minimum.accumulate(F, axis=0, out=F)
     F += S
@@ -800,9 +810,9 @@ def _relax(D: np.ndarray, seg: np.ndarray, P: np.ndarray, Pmax: float):
     Bk = np.minimum.accumulate(Bk[::-1], axis=0)[::-1]
     Bk -= S
     np.minimum(F, Bk, out=F)
-    # a value carried across a segment break is >= big - Pmax: not a real path
-    better = F < D - _TOL * (1.0 + np.where(fin, D, 0.0))
-    better &= F <= dmax + Pmax + 1.0
+    # improve by more than a relative 1e-9 (inf * (1 - tol) stays inf, no NaN)
+    better = F < D * (1.0 - _TOL) - _TOL
+    better &= F <= limit
     if not better.any():
         return None, None
     return better, F

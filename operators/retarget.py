@@ -350,7 +350,7 @@ def motion_from_armature(obj, action=None, frames=None, frame_time: float | None
         frame_time = 1.0 / scene_fps(bpy.context.scene)
     return bvh.Motion.from_arrays(names, parents, offsets, local_q, root_pos, frame_time,
                                   end_sites=end_sites, positions=positions,
-                                  path=f"{obj.name}.blend-armature")
+                                  path=f"armature {obj.name}")
 
 
 # --------------------------------------------------------------------------- operators
@@ -533,7 +533,8 @@ class VOICEANIM_OT_retarget_armature(_RetargetOptionsMixin, Operator):
             motion = motion_from_armature(src, action)
             result = retarget.retarget(motion, self.mapping_for(context), self.retarget_options(scene))
         except VoiceAnimError as exc:
-            self.report({'ERROR'}, f"{src.name}: {exc}")
+            text = str(exc)
+            self.report({'ERROR'}, text if src.name in text else f"{src.name}: {text}")
             return {'CANCELLED'}
         active = context.active_object
         character = None

@@ -7,7 +7,7 @@ registration: the input-device list is read lazily, cached, and refreshed on dem
 holds a single explanatory item when PortAudio or an input device is missing.
 """
 import bpy
-from bpy.props import EnumProperty, FloatProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, StringProperty
 from bpy.types import AddonPreferences, Operator
 
 from .. import __package__ as base_package
@@ -57,6 +57,8 @@ class InputDevices:
         try:
             from ..voice_anim import speech
             devices = list(speech.list_input_devices())
+            if not devices:
+                reason = speech.input_devices_error()
         except (ImportError, VoiceAnimError, OSError) as err:
             reason = str(err) or type(err).__name__
         except Exception as err:  # shown to the user, so a broken listing never breaks the UI
@@ -98,7 +100,11 @@ class VOICEANIM_AP_preferences(AddonPreferences):
     input_device: EnumProperty(name="Input Device", description="Microphone to listen to "
                                "(listed by PortAudio through sounddevice)",
                                items=_input_device_items)
-    confidence_threshold: FloatProperty(name="Confidence Threshold", min=0.0, max=1.0, default=0.5,
+    use_engine_threshold: BoolProperty(name="Engine Default Threshold", default=True,
+                                       description="Use the threshold tuned for the engine "
+                                                   "(pocketsphinx 0.3; vosk 0.0, where garbage "
+                                                   "words do the rejecting)")
+    confidence_threshold: FloatProperty(name="Confidence Threshold", min=0.0, max=1.0, default=0.3,
                                         subtype='FACTOR',
                                         description="Utterances recognized with a lower confidence "
                                                     "are shown in the history but not obeyed")
@@ -123,7 +129,11 @@ class VOICEANIM_AP_preferences(AddonPreferences):
         if self.language == 'KO' and self.engine == 'POCKETSPHINX':
             col.label(text="Korean needs the Vosk engine and a Korean vosk model", icon='ERROR')
         col.prop(self, "model_dir")
-        col.prop(self, "confidence_threshold")
+        row = col.row(heading="Confidence")
+        row.prop(self, "use_engine_threshold", text="Engine Default")
+        sub = row.row()
+        sub.active = not self.use_engine_threshold
+        sub.prop(self, "confidence_threshold", text="")
         col.prop(self, "mode")
         if self.mode == 'PUSH_TO_TALK':
             col.prop(self, "push_to_talk_key")

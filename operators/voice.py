@@ -19,6 +19,7 @@ from __future__ import annotations
 import atexit
 import importlib.util
 import json
+import os
 import queue
 import threading
 
@@ -87,28 +88,30 @@ def engine_settings(prefs) -> dict:
     lang = prefs.language.lower()
     model_dir = bpy.path.abspath(prefs.model_dir) if prefs.model_dir else None
     if engine == 'vosk' and not model_dir:
+        from ..voice_anim.speech import default_vosk_model
         from .model_download import default_model_path
-        model_dir = default_model_path(lang)
+        model_dir = default_model_path(lang) or default_vosk_model(lang)
         if model_dir is None:
             from ..voice_anim.errors import DependencyMissing
             how = ("press Download Speech Model in the Voice panel, or set "
                    if lang == "en" else "download a vosk model for this language and set ")
             raise DependencyMissing(f"No vosk model for language '{lang}': {how}the Model Folder "
                                     "in Preferences > Add-ons > Voice Anim")
-    return {"engine": engine, "lang": lang, "model_dir": model_dir,
-            "threshold": float(prefs.confidence_threshold)}
+    threshold = None if prefs.use_engine_threshold else float(prefs.confidence_threshold)
+    return {"engine": engine, "lang": lang, "model_dir": model_dir, "threshold": threshold}
 
 
 class ListenSession:
     """One running listener, the scene it feeds, and what the timer needs to know."""
 
-    def __init__(self, recognizer, listener, scene_name: str, threshold: float, mode: str):
+    def __init__(self, recognizer, listener, scene_name: str, threshold: float | None, mode: str):
         self.recognizer = recognizer
         self.listener = listener
         self.scene_name = scene_name
         self.threshold = threshold
         self.mode = mode  # 'continuous' or 'push_to_talk'
         self.commands_pushed = 0
+        self.problem = ""  # listener error or warning last shown in the sidebar
 
 
 class VoiceController:
@@ -143,6 +146,9 @@ class VoiceController:
             if not path:
                 raise SpeechError("Audio source is WAV File but no file is set: choose one in "
                                   "the Voice panel (WAV File)")
+            if not os.path.isfile(path):
+                raise SpeechError(f"WAV file not found: {path}; choose an existing file in the "
+                                  "Voice panel (WAV File), or switch the source to Microphone")
             source = speech.WavFileSource(path, realtime=source_settings.wav_realtime)
         else:
             device = prefs.input_device if prefs.input_device not in ('', 'DEFAULT') else None
@@ -207,6 +213,8 @@ class VoiceController:
             return 0
         settings = scene.voice_anim.voice
         listener = session.listener
+        # read before draining: a listener that has ended has queued all it will ever queue
+        ended = not getattr(listener, "listening", True)
         pushed = 0
         while True:
             try:
@@ -215,10 +223,11 @@ class VoiceController:
                 break
             pushed += self._take(scene, settings, session, result)
         settings.input_level = max(0.0, min(1.0, float(getattr(listener, "level", 0.0) or 0.0)))
-        error = getattr(listener, "error", None)
-        if error is not None:
-            settings.status = str(error)
-        if not getattr(listener, "listening", True):
+        problem = getattr(listener, "error", "") or getattr(listener, "warning", "")
+        if problem != session.problem:  # e.g. a microphone delivering pure silence (macOS)
+            session.problem = problem
+            settings.status = problem
+        if ended:
             # the source ended (end of WAV file) or failed: the thread is done, so are we
             self.stop(scene)
         _tag_redraw()
@@ -235,12 +244,9 @@ class VoiceController:
         settings.last_text = text
         settings.last_confidence = max(0.0, min(1.0, float(result.confidence)))
         command = result.command
-        if command is None:
-            add_history(settings, text, result.confidence, "", 'voice', False, "not a command")
-            return 0
-        if result.confidence < session.threshold:
-            add_history(settings, text, result.confidence, json.dumps(command), 'voice', False,
-                        f"confidence below {session.threshold:.2f}")
+        if command is None:  # out of grammar, or rejected (low confidence, too short...)
+            note = getattr(result, "reason", "") or "not a command"
+            add_history(settings, text, result.confidence, "", 'voice', False, note)
             return 0
         push_command(scene, command, source='voice')
         session.commands_pushed += 1
@@ -436,7 +442,6 @@ class DependencyCheck:
         self._key = None  # the preferences the problems were found for
 
     def check(self, prefs) -> list[str]:
-        from .model_download import default_model_path
         from .preferences import input_devices
 
         problems = []
@@ -446,7 +451,7 @@ class DependencyCheck:
         if engine == 'VOSK':
             if not _importable("vosk"):
                 problems.append("vosk is not installed: pick the PocketSphinx engine, or type commands")
-            if not prefs.model_dir and default_model_path(lang.lower()) is None:
+            if not prefs.model_dir and not _default_vosk_model(lang.lower()):
                 problems.append("No vosk model: press Download Speech Model (English) or set the "
                                 "Model Folder in the add-on preferences")
         if engine == 'POCKETSPHINX' and lang != 'EN':
@@ -467,6 +472,16 @@ class DependencyCheck:
 
 
 dependency_check = DependencyCheck()
+
+
+def _default_vosk_model(lang: str) -> str | None:
+    from .model_download import default_model_path
+    try:
+        from ..voice_anim.speech import default_vosk_model
+        packaged = default_vosk_model(lang)
+    except ImportError:
+        packaged = None
+    return default_model_path(lang) or packaged
 
 
 def _importable(name: str) -> bool:

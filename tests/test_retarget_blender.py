@@ -69,6 +69,26 @@ def _fcurves(obj, action):
     return list(action.fcurves)
 
 
+def test_keys_follow_each_bones_rotation_mode(blender, mocap):
+    """A user may switch bones to quaternions, axis-angle or another Euler order: keys follow."""
+    bpy = blender
+    bpy.ops.voiceanim.add_character(name="Modes")
+    obj = bpy.context.active_object
+    modes = {"Left_Thigh": 'QUATERNION', "Trunk_comp": 'AXIS_ANGLE', "Right_Thigh": 'XYZ',
+             "Neck": 'ZYX'}
+    for name, mode in modes.items():
+        obj.pose.bones[name].rotation_mode = mode
+    assert bpy.ops.voiceanim.import_bvh(filepath=str(mocap / RUN), timing='SOURCE') == {'FINISHED'}
+    paths = {fc.data_path for fc in _fcurves(obj, bpy.data.actions["09_03"])}
+    assert 'pose.bones["Left_Thigh"].rotation_quaternion' in paths
+    assert 'pose.bones["Trunk_comp"].rotation_axis_angle' in paths
+    res = retarget.retarget(bvh.read_bvh(mocap / RUN))
+    scene = bpy.context.scene
+    for f in (10, 90):
+        got = _bone_heads(bpy, obj, scene.frame_start + f)
+        np.testing.assert_allclose(got, res.world_positions[f] @ C.T, atol=1e-4)
+
+
 def test_scene_timing_resamples_to_scene_fps(blender, mocap):
     bpy = blender
     scene = bpy.context.scene

@@ -224,6 +224,41 @@ def test_wav_turn_left_reaches_the_command_queue_through_the_timer(blender, addo
         bpy.ops.voiceanim.stop_listening()
 
 
+def test_push_to_talk_only_hears_while_talking(blender, addon, wav_dir):
+    """Push-to-talk through the Talk operator (the modal key listener needs a window)."""
+    bpy = blender
+    scene = bpy.context.scene
+    settings = scene.voice_anim.voice
+    prefs = prefs_of(bpy, addon)
+    prefs.engine = 'POCKETSPHINX'
+    prefs.mode = 'PUSH_TO_TALK'
+    settings.source = 'WAV_FILE'
+    settings.wav_path = str(espeak("walk", wav_dir / "walk_twice.wav", repeat=2))
+    settings.wav_realtime = True  # paced like a microphone, so talking can start mid-file
+    voice = mod(addon, "voice")
+    assert bpy.ops.voiceanim.talk.poll() is False  # nothing to talk to yet
+    assert bpy.ops.voiceanim.start_listening() == {'FINISHED'}
+    try:
+        # the first "walk" (1.0 s to about 1.5 s) goes by without the talk key: not heard
+        source = voice.controller.session.listener.source
+        played = lambda: time.monotonic() - source.start_wall  # audio seconds fed so far
+        assert drain_until(voice, lambda: played() > 2.0, timeout=30)
+        assert queue_items(scene) == [] and len(settings.history) == 0
+        assert bpy.ops.voiceanim.talk(action='PRESS') == {'FINISHED'}
+        assert settings.talking
+        # hold while the second "walk" plays, then release: the utterance is flushed
+        assert drain_until(voice, lambda: played() > 3.6, timeout=30)
+        assert bpy.ops.voiceanim.talk(action='RELEASE') == {'FINISHED'}
+        assert not settings.talking
+        assert drain_until(voice, lambda: len(settings.history) > 0, timeout=30)
+        history = [(h.text, round(h.confidence, 2), h.note) for h in settings.history]
+        print("push-to-talk history:", history)
+        assert queue_items(scene) == [({"action": "walk"}, "voice")], history
+    finally:
+        bpy.ops.voiceanim.stop_listening()
+    assert not voice.controller.listening
+
+
 def test_stop_listening_operator(blender, addon, wav_dir):
     bpy = blender
     voice, threads = start_quiet_listener(bpy, addon, wav_dir)

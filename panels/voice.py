@@ -1,8 +1,10 @@
 """The "Voice" sub-panel: listening state, input level, last text, history, typed commands.
 
 It only reads state: the main-thread timer in ``operators/voice.py`` writes
-``Scene.voice_anim.voice``, the dependency check is cached (``operators.voice.dependency_check``),
-and no draw call imports sounddevice or vosk.
+``Scene.voice_anim.voice``, and the dependency check is cached (``operators.voice.dependency_check``):
+drawing never imports vosk, and imports sounddevice at most once, to list the input devices.
+The Talk button toggles (Blender buttons cannot report being held); holding the push-to-talk
+key works through the modal key listener that Start Listening runs in Push to Talk mode.
 """
 from __future__ import annotations
 
@@ -37,7 +39,6 @@ class VOICEANIM_UL_voice_history(UIList):
 class VOICEANIM_PT_voice(VoiceAnimPanel, Panel):
     bl_label = "Voice"
     bl_parent_id = "VOICEANIM_PT_main"
-    bl_options = {'DEFAULT_CLOSED'}
 
     def draw(self, context):
         from ..operators.model_download import downloads

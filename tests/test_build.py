@@ -308,3 +308,13 @@ def test_blender_installs_the_wheels_from_the_zip(addon):
     assert (site / "_cffi_backend.cpython-311-x86_64-linux-gnu.so").exists()
     assert not list(site.glob("*cpython-313*"))
     assert bpy.app.version >= (4, 2, 0)
+    # Blender puts that folder on sys.path (in real Blender ahead of its own site-packages; with
+    # the bpy module it is appended, so the dev venv's copies would win an import here) and
+    # every bundled module is importable from it.
+    import importlib.machinery
+
+    assert str(site) in sys.path
+    for module in ("vosk", "pocketsphinx", "sounddevice", "_cffi_backend", "cffi", "srt", "tqdm",
+                   "websockets", "pycparser"):
+        spec = importlib.machinery.PathFinder.find_spec(module, [str(site)])
+        assert spec is not None and spec.origin.startswith(str(site)), (module, spec)

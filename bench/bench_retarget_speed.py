@@ -12,7 +12,9 @@ Routes, on the largest CMU file of the corpus (``cmu/02_10.bvh``, 2646 frames, 1
 (c) **key writing alone**, the same retargeted clip written into an Action: bulk
     ``foreach_set`` (``operators/keys.py``) vs a ``pose_bone.keyframe_insert`` loop.
 
-Both sides build the rig before the clock starts (the rig is common to both routes). Each
+Both sides build the rig before the clock starts (the rig is common to both routes); the
+baseline's rig has no Limit Rotation constraints, so its bake evaluates only the 17 copy
+constraints (the conservative choice: it makes the baseline faster, never ours). Each
 timing is the best of ``--repeat`` runs (the machine is shared; best-of is the least noisy).
 Ratios are baseline seconds / our seconds; the goals are >= 10x for (a)/(b1) and for (c).
 
@@ -66,16 +68,16 @@ def reset_scene(bpy):
     bpy.ops.wm.read_factory_settings(use_empty=True)
 
 
-def make_rig(bpy, addon, name="Target"):
+def make_rig(bpy, addon, name="Target", limits=True):
     from importlib import import_module
     character = import_module(PACKAGE + ".operators.character")
-    return character.build_character(bpy.context, name, with_body=False)
+    return character.build_character(bpy.context, name, with_body=False, with_limits=limits)
 
 
 def blender_route(bpy, addon, path: Path, mapping) -> tuple[float, int]:
     """Import + Copy Rotation/Location constraints + visual-keying bake; returns (s, frames)."""
     reset_scene(bpy)
-    rig = make_rig(bpy, addon)
+    rig = make_rig(bpy, addon, limits=False)  # no Limit Rotation: keeps the baseline fast, not ours
     ctx = bpy.context
     t0 = time.perf_counter()
     assert bpy.ops.import_anim.bvh(filepath=str(path)) == {'FINISHED'}

@@ -31,6 +31,7 @@ __all__ = [
     "ensure_fcurves",
     "write_fcurves",
     "read_fcurves",
+    "fcurve_index",
     "fcurve_frame_range",
     "assign_action",
     "push_to_nla",
@@ -189,13 +190,25 @@ def read_fcurve(fcurve, frames: np.ndarray) -> np.ndarray:
     return np.array([fcurve.evaluate(float(f)) for f in frames])
 
 
-def read_fcurves(action, data_path: str, index_count: int, frames, default=0.0, slot=None):
+def fcurve_index(action, slot=None) -> dict:
+    """``{data_path: {array_index: fcurve}}`` of ``action``, for many :func:`read_fcurves` calls."""
+    index: dict = {}
+    for fc in action_fcurves(action, slot):
+        index.setdefault(fc.data_path, {})[fc.array_index] = fc
+    return index
+
+
+def read_fcurves(action, data_path: str, index_count: int, frames, default=0.0, slot=None,
+                 index: dict | None = None):
     """``(F, index_count)`` values of ``data_path`` at ``frames``, or ``None`` if no curve exists.
 
     Missing indices of an existing property get ``default`` (a scalar or a per-index sequence).
+    ``index`` (from :func:`fcurve_index`) saves scanning the action's curves on every call.
     """
     frames = np.asarray(frames, dtype=np.float64).reshape(-1)
-    curves = {fc.array_index: fc for fc in action_fcurves(action, slot) if fc.data_path == data_path}
+    if index is None:
+        index = fcurve_index(action, slot)
+    curves = index.get(data_path, {})
     if not curves:
         return None
     defaults = np.broadcast_to(np.asarray(default, dtype=np.float64), (index_count,))

@@ -39,7 +39,6 @@ from .character import Y_UP_TO_Z_UP, build_character, is_character
 from .props_retarget import MAPPING_MODES, TIMING_MODES, preset_items
 
 Z_UP_TO_Y_UP = Y_UP_TO_Z_UP.T
-CLIP_TRACK_PREFIX = ""  # NLA tracks are named after their action
 
 
 # --------------------------------------------------------------------------- core glue
@@ -122,10 +121,6 @@ def set_scene_fps(scene, fps: float) -> None:
 
 
 # --------------------------------------------------------------------------- writing a result
-def _rest_frame(rig, j: int) -> np.ndarray:
-    return rig.RIG.rest_frames[j]
-
-
 def pose_channels(result, obj) -> list[tuple[str, int, np.ndarray, str]]:
     """``(data_path, index_count, values (F, n), group)`` for every key curve of ``result``.
 
@@ -161,7 +156,7 @@ def pose_channels(result, obj) -> list[tuple[str, int, np.ndarray, str]]:
                     e[:, "XYZ".index(a)] = applied[:, k]
             out.append((path + ".rotation_euler", 3, e, name))
         if j == 0 or name == "Hip":
-            loc = (result.root_translation - R.heads[j]) @ _rest_frame(rig, j)
+            loc = (result.root_translation - R.heads[j]) @ R.rest_frames[j]
             out.append((path + ".location", 3, loc, name))
     return out
 
@@ -251,16 +246,7 @@ def _bone_order(arm) -> list:
     return out
 
 
-def source_action(obj):
-    ad = obj.animation_data
-    if ad is None:
-        return None
-    if ad.action is not None:
-        return ad.action
-    for track in reversed(list(ad.nla_tracks)):
-        if not track.mute and len(track.strips) and track.strips[0].action is not None:
-            return track.strips[0].action
-    return None
+source_action = active_clip  # what plays on a source armature is read the same way
 
 
 def motion_from_armature(obj, action=None, frames=None, frame_time: float | None = None):
@@ -309,6 +295,7 @@ def motion_from_armature(obj, action=None, frames=None, frame_time: float | None
     if keys.HAS_SLOTS and action is not None:
         ad = obj.animation_data
         slot = ad.action_slot if ad is not None and ad.action == action else None
+    curves = keys.fcurve_index(action, slot) if action is not None else {}
     local_q = np.empty((F, J, 4))
     loc = np.zeros((F, J, 3))
     moving = np.zeros(J, bool)
@@ -320,7 +307,7 @@ def motion_from_armature(obj, action=None, frames=None, frame_time: float | None
         def read(prop, n, default):
             if action is None:
                 return None
-            return keys.read_fcurves(action, f"{path}.{prop}", n, frames, default, slot)
+            return keys.read_fcurves(action, f"{path}.{prop}", n, frames, default, slot, curves)
 
         if mode == 'QUATERNION':
             v = read("rotation_quaternion", 4, tuple(pb.rotation_quaternion))
@@ -536,14 +523,7 @@ class VOICEANIM_OT_retarget_armature(_RetargetOptionsMixin, Operator):
             text = str(exc)
             self.report({'ERROR'}, text if src.name in text else f"{src.name}: {text}")
             return {'CANCELLED'}
-        active = context.active_object
-        character = None
-        for obj in [active] + list(context.selected_objects):
-            if is_character(obj):
-                character = obj
-                break
-        if character is None:
-            character = find_character(context, create=True)
+        character = find_character(context, create=True)
         if self.timing == 'SET_SCENE':
             set_scene_fps(scene, 1.0 / result.frame_time)
         name = action.name.split("|")[-1] if "|" in action.name else action.name

@@ -138,7 +138,10 @@ class Grammar:
         means "this was not a command".
         """
         words = self.words(extra_names, clips)
-        return [w for w in self.garbage_words if w not in words]
+        # a garbage word that starts a command word ("slow" / "slower") would steal it
+        return [w for w in self.garbage_words
+                if w not in words and not any(c.startswith(w) or w.startswith(c) for c in words
+                                              if min(len(c), len(w)) >= 3)]
 
     # -- parsing -------------------------------------------------------------------------
     def normalize(self, text: str) -> str:
@@ -152,13 +155,15 @@ class Grammar:
         return " ".join(toks)
 
     def parse(self, text: str, names: Iterable[str] = (), clips: Iterable[str] = (),
-              loose: bool = False) -> dict | None:
+              loose: bool = False, min_coverage: float = 0.0) -> dict | None:
         """The command ``text`` says, or None when it is not a command.
 
         Strict by default: the whole text (fillers aside) must be one phrase, which is what a
         recognizer's output is checked with, so "walk the dog" never walks. ``loose=True`` is
         for typed text: the longest phrase found as a run of words inside the text wins, when
         exactly one command has that length ("could you turn left" -> turn left).
+        ``min_coverage`` (loose only): the phrase must cover at least this share of the words,
+        so a recognizer's stray insertion ("왼쪽 돌아 가") passes but a sentence does not.
         """
         norm = self.normalize(text)
         if not norm:
@@ -178,7 +183,9 @@ class Grammar:
                     best_len, found = n, [command]
                 elif n == best_len and command not in found:
                     found.append(command)
-        return dict(found[0]) if len(found) == 1 else None
+        if len(found) != 1 or best_len < min_coverage * len(norm.split()):
+            return None
+        return dict(found[0])
 
 
 def _fill(command: dict, values: dict[str, object]) -> dict:

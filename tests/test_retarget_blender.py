@@ -167,6 +167,24 @@ def test_retarget_armature_from_blender_bvh_import_matches_import_bvh(blender, m
         np.testing.assert_allclose(got, res.world_positions[f] @ C.T, atol=2e-3)
 
 
+def test_retarget_armature_uses_the_object_transform(blender, mocap):
+    """A rotated, scaled source object: the motion is read as seen in the world, so the result
+    is the file's result turned by the same rotation (units still come out right)."""
+    bpy = blender
+    path = mocap / RUN
+    bpy.ops.import_anim.bvh(filepath=str(path), update_scene_fps=True)
+    src = bpy.context.active_object
+    src.rotation_euler = (0.0, 0.0, np.pi / 2)
+    src.scale = (2.0, 2.0, 2.0)
+    assert bpy.ops.voiceanim.retarget_armature(timing='SOURCE') == {'FINISHED'}
+    obj = _characters(bpy)[0]
+    res = retarget.retarget(bvh.read_bvh(path))
+    turn = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    for f in (0, 64, 128):
+        got = _bone_heads(bpy, obj, bpy.context.scene.frame_start + f)
+        np.testing.assert_allclose(got, res.world_positions[f] @ C.T @ turn.T, atol=1e-4)
+
+
 def test_retarget_armature_from_fbx_import(blender, mocap, tmp_path):
     """A Mixamo clip through Blender's BVH importer, FBX exporter and FBX importer (bone rolls,
     leaf bone lengths and object transform all change), then Retarget Selected Armature."""

@@ -51,6 +51,11 @@ ROOT = Path(__file__).resolve().parent.parent
 REQUIREMENTS = ROOT / "requirements-runtime.txt"
 MANIFEST = ROOT / "blender_manifest.toml"
 WHEELS_DIR = ROOT / "wheels"
+# Verified downloads are kept outside the checkout too, so a fresh clone on the same machine
+# (CI runs in one) fills wheels/ without the network.
+CACHE_DIR = Path(os.environ.get("VOICE_ANIM_WHEEL_CACHE")
+                 or Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+                 / "voice_anim" / "wheels")
 
 # Blender's Python per release line: 3.11 for Blender 4.2 - 5.0, 3.13 for 5.1 and later.
 PYTHONS = ("3.11", "3.13")
@@ -308,6 +313,7 @@ def resolve(pins: list[Pin], dest_dir: Path | None = None, log=print) -> list[Lo
             for name, path in found.items():
                 if not (dest_dir / name).exists():
                     shutil.move(str(path), dest_dir / name)
+                _to_cache(dest_dir / name, CACHE_DIR)
     return sorted(locked.values(), key=lambda e: e.file)
 
 
@@ -423,10 +429,44 @@ def write_manifest_wheels(files: list[str], path: Path = MANIFEST) -> bool:
     return False
 
 
-def fetch_missing(locked: list[Locked], pins: list[Pin], dest: Path, log=print) -> None:
+def _link_or_copy(src: Path, dst: Path) -> None:
+    try:
+        os.link(src, dst)
+    except OSError:
+        shutil.copy2(src, dst)
+
+
+def _from_cache(entry: Locked, dest: Path, cache: Path | None) -> bool:
+    cached = cache / entry.file if cache else None
+    if cached is None or not cached.is_file():
+        return False
+    if entry.via != "sdist" and sha256_of(cached) != entry.sha256:
+        return False  # corrupt or foreign: fetch again (and overwrite it)
+    dest.mkdir(parents=True, exist_ok=True)
+    _link_or_copy(cached, dest / entry.file)
+    return True
+
+
+def _to_cache(path: Path, cache: Path | None) -> None:
+    if cache is None:
+        return
+    try:  # best effort: a read-only or full cache must not fail the build
+        cache.mkdir(parents=True, exist_ok=True)
+        target = cache / path.name
+        target.unlink(missing_ok=True)
+        _link_or_copy(path, target)
+    except OSError:
+        pass
+
+
+def fetch_missing(locked: list[Locked], pins: list[Pin], dest: Path, log=print,
+                  cache: Path | None = CACHE_DIR) -> None:
     by_name = {(p.name, p.version): p for p in pins}
     for entry in locked:
         if (dest / entry.file).exists():
+            continue
+        if _from_cache(entry, dest, cache):
+            log(f"  cached  {entry.file}")
             continue
         pin = by_name.get((canonical(entry.project), entry.version))
         if pin is None:
@@ -459,6 +499,7 @@ def fetch_missing(locked: list[Locked], pins: list[Pin], dest: Path, log=print) 
                                   f"{entry.sha256}")
             dest.mkdir(parents=True, exist_ok=True)
             shutil.move(str(got), dest / entry.file)
+        _to_cache(dest / entry.file, cache)
 
 
 def verify(locked: list[Locked], dest: Path) -> list[str]:
@@ -476,7 +517,8 @@ def verify(locked: list[Locked], dest: Path) -> list[str]:
     return problems
 
 
-def ensure(dest: Path = WHEELS_DIR, manifest: Path = MANIFEST, log=print) -> list[Path]:
+def ensure(dest: Path = WHEELS_DIR, manifest: Path | None = MANIFEST, log=print,
+           cache: Path | None = CACHE_DIR) -> list[Path]:
     """Make ``dest`` hold exactly the locked wheels and the manifest list them; return the paths."""
     pins, locked = read_requirements()
     if not locked:
@@ -491,7 +533,7 @@ def ensure(dest: Path = WHEELS_DIR, manifest: Path = MANIFEST, log=print) -> lis
                 shutil.rmtree(path)
             else:
                 path.unlink()
-    fetch_missing(locked, pins, dest, log=log)
+    fetch_missing(locked, pins, dest, log=log, cache=cache)
     problems = verify(locked, dest)
     if problems:
         raise WheelsError("wheels/ does not match the lock:\n  " + "\n  ".join(problems))

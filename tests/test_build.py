@@ -152,6 +152,30 @@ def test_stray_file_in_wheels_dir_is_removed_and_never_shipped(tmp_path, lock):
     assert sorted(p.name for p in dest.iterdir()) == sorted(e.file for e in lock)
 
 
+def test_fresh_checkout_fills_wheels_from_the_cache_without_network(tmp_path, lock):
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    for entry in lock:
+        os.link(wheels.WHEELS_DIR / entry.file, cache / entry.file)
+    messages = []
+    dest = tmp_path / "wheels"
+    wheels.ensure(dest, manifest=None, log=messages.append, cache=cache)
+    assert len(messages) == len(lock) and all(m.startswith("  cached") for m in messages)
+    assert wheels.verify(lock, dest) == []
+
+
+def test_corrupt_cache_entry_is_not_used(tmp_path, lock):
+    entry = next(e for e in lock if e.via != "sdist")
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    (cache / entry.file).write_bytes(b"truncated download")
+    assert not wheels._from_cache(entry, tmp_path / "wheels", cache)
+    os.link(wheels.WHEELS_DIR / entry.file, tmp_path / "good.whl")
+    (cache / entry.file).unlink()
+    os.link(tmp_path / "good.whl", cache / entry.file)
+    assert wheels._from_cache(entry, tmp_path / "wheels", cache)
+
+
 def test_wheel_tag_helpers():
     assert wheels.wheel_platforms(
         "vosk-0.3.45-py3-none-manylinux_2_12_x86_64.manylinux2010_x86_64.whl") == {"linux-x64"}
@@ -318,3 +342,34 @@ def test_blender_installs_the_wheels_from_the_zip(addon):
                    "websockets", "pycparser"):
         spec = importlib.machinery.PathFinder.find_spec(module, [str(site)])
         assert spec is not None and spec.origin.startswith(str(site)), (module, spec)
+
+
+SYSCONFIG_PLATFORM = {"linux-x64": "linux-x86_64", "windows-x64": "win-amd64",
+                      "macos-arm64": "macosx-11.0-arm64", "macos-x64": "macosx-11.0-x86_64"}
+
+
+def test_blenders_own_wheel_selection_per_platform(zips, monkeypatch):
+    """Run Blender's install-time filter + de-duplication on each zip's wheel list, as Blender
+    on that platform with Python 3.11 would: one wheel per project, the right one."""
+    import importlib
+    import sysconfig
+
+    import bpy  # noqa: F401  bl_pkg needs it
+
+    ops = importlib.import_module("bl_pkg.bl_extension_ops")
+    wheel_manager = importlib.import_module("_bpy_internal.extensions.wheel_manager")
+    assert sys.version_info[:2] == (3, 11), "written for Blender 4.2-5.0 (Python 3.11)"
+    for platform, path in zips.items():
+        monkeypatch.setattr(sysconfig, "get_platform", lambda p=platform: SYSCONFIG_PLATFORM[p])
+        compatible = ops._extensions_wheel_filter_for_this_system(
+            ["./wheels/" + n for n in zip_wheels(path)])
+        skip = wheel_manager.wheel_list_deduplicate_as_skip_set([("voice_anim", compatible)])
+        chosen = sorted(Path(w).name for w in compatible if w not in skip)
+        projects = [n.split("-", 1)[0] for n in chosen]
+        assert sorted(projects) == ["cffi", "colorama", "pocketsphinx", "pycparser",
+                                    "sounddevice", "srt", "tqdm", "vosk", "websockets"], chosen
+        for name in chosen:
+            assert wheels.wheel_pythons(name) & {"3", "3.11"}, (platform, name)
+            assert {"any", platform} & wheels.wheel_platforms(name), (platform, name)
+        sounddevice = next(n for n in chosen if n.startswith("sounddevice-"))
+        assert sounddevice.endswith("-any.whl") == (platform == "linux-x64"), sounddevice

@@ -172,6 +172,25 @@ def write_result_action(obj, result, name: str, frame_start: int = 1):
     return action
 
 
+def clip_metrics_json(result) -> str:
+    """The scalar quality metrics of ``result`` as JSON (kept on the Action, shown in the panel)."""
+    import json
+    flat = {k: (bool(v) if isinstance(v, (bool, np.bool_)) else float(v))
+            for k, v in (result.metrics or {}).items()
+            if isinstance(v, (bool, int, float, np.bool_, np.integer, np.floating))}
+    return json.dumps(flat, sort_keys=True) if flat else ""
+
+
+def clip_metrics(action) -> dict:
+    """Metrics stored by :func:`add_clip` on ``action`` ({} if none)."""
+    import json
+    text = action.get("voice_anim_metrics") if action is not None else None
+    try:
+        return json.loads(text) if text else {}
+    except (TypeError, ValueError):
+        return {}
+
+
 def clip_tracks(obj):
     """NLA tracks of ``obj`` that hold one Voice Anim clip (an Action with our marker)."""
     ad = obj.animation_data
@@ -189,6 +208,9 @@ def add_clip(obj, result, name: str, scene, source_path: str = "", update_durati
     action["voice_anim_clip"] = True
     if source_path:
         action["voice_anim_source"] = source_path
+    metrics = clip_metrics_json(result)
+    if metrics:
+        action["voice_anim_metrics"] = metrics
     ad = obj.animation_data or obj.animation_data_create()
     if ad.action is not None and ad.action.get("voice_anim_clip"):
         ad.action = None  # an older clip made active for editing; it stays on its NLA track

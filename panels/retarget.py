@@ -14,6 +14,24 @@ def _is_character(obj) -> bool:
     return obj is not None and obj.type == 'ARMATURE' and obj.voice_anim.rig.is_character
 
 
+def _draw_metrics(layout, obj) -> None:
+    """Quality of the clip that plays (stored on its Action when it was retargeted)."""
+    from ..operators.retarget import active_clip, clip_metrics
+    clip = active_clip(obj)
+    m = clip_metrics(clip)
+    if not m:
+        return
+    col = layout.column(align=True)
+    col.label(text=f"{clip.name}: {'satisfactory' if m.get('satisfactory') else 'check this clip'}",
+              icon='CHECKMARK' if m.get('satisfactory') else 'ERROR')
+    if "bone_dir_mean_deg" in m:
+        col.label(text=f"Bone direction error {m['bone_dir_mean_deg']:.1f}\u00b0 mean, "
+                       f"{m.get('bone_dir_p95_deg', 0.0):.1f}\u00b0 p95")
+    if "skate_share" in m:
+        col.label(text=f"Foot skating {100 * m['skate_share']:.1f}% of contacts, "
+                       f"penetration {100 * m.get('penetration_share', 0.0):.1f}% of frames")
+
+
 class VOICEANIM_UL_mapping(UIList):
     """Rig joint -> source joint rows of the mapping table"""
 
@@ -63,6 +81,7 @@ class VOICEANIM_PT_retarget(VoiceAnimPanel, Panel):
                 r.prop(track, "mute", text="", emboss=False,
                        icon='HIDE_ON' if track.mute else 'HIDE_OFF', invert_checkbox=False)
                 r.label(text=track.name, icon='ACTION')
+            _draw_metrics(box, obj)
             row = box.row(align=True)
             row.operator("voiceanim.export_clip_bvh", text="Export BVH", icon='EXPORT')
             row.operator("voiceanim.export_clip_fbx", text="Export FBX", icon='EXPORT')

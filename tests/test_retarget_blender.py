@@ -48,6 +48,8 @@ def test_import_cmu_action_nla_and_pose_matches_core(blender, mocap):
     assert [t.name for t in tracks] == ["09_03"]
     assert tracks[0].strips[0].action == action
     assert obj.voice_anim.rig.last_clip == "09_03"
+    metrics = json.loads(action["voice_anim_metrics"])  # shown in the panel
+    assert "bone_dir_mean_deg" in metrics and isinstance(metrics["satisfactory"], bool)
 
     res = retarget.retarget(bvh.read_bvh(path))
     assert scene.frame_end >= scene.frame_start + res.n_frames - 1

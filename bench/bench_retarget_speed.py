@@ -209,11 +209,33 @@ def main(argv=None) -> int:
     print(f"{'(c0) pose_bone.keyframe_insert loop':66s} {t_loop:9.3f} {1e6 * t_loop / n_keys:9.2f} {'baseline':>9s}")
     print(f"{'(c1) bulk: keyframe_points.add + foreach_set + update':66s} {t_bulk:9.3f} "
           f"{1e6 * t_bulk / n_keys:9.2f} {t_loop / t_bulk:8.1f}x")
+    # where our time goes (each stage best of --repeat, same clip)
+    from voice_anim_addon.voice_anim import bvh as bvh_mod
+    from voice_anim_addon.operators.retarget import add_clip
+    opts = retarget.RetargetOptions(compute_metrics=False)
+    t_parse, parsed = best_of(repeat, lambda: bvh_mod.read_bvh(path))
+    t_ret, res2 = best_of(repeat, lambda: retarget.retarget(parsed, options=opts))
+    with tempfile.TemporaryDirectory() as tmp:
+        t_write, _ = best_of(repeat, lambda: bvh_mod.write_bvh(Path(tmp) / "o.bvh",
+                                                               retarget.result_to_motion(res2)))
+    t_clip, _ = best_of(repeat, lambda: add_clip(rig, res2, "stage", bpy.context.scene,
+                                                  update_duration=False))
+    print()
+    print(f"{'stage':66s} {'seconds':>9s} {'ms/frame':>9s}")
+    print("-" * 96)
+    for label, sec in (("read_bvh (parse)", t_parse),
+                       ("retarget (rest alignment, DOF, contacts, leg IK; no metrics)", t_ret),
+                       ("result_to_motion + write_bvh", t_write),
+                       ("add_clip (bulk keys into a new Action + NLA track)", t_clip)):
+        print(f"{label:66s} {sec:9.3f} {1000 * sec / frames:9.3f}")
     print()
     goal = lambda r: "met" if r >= 10 else "NOT met"  # noqa: E731
     print(f"goal parse+retarget+IK+BVH >= 10x Blender's route: {t_blender / t_b1:.1f}x -> {goal(t_blender / t_b1)}")
     print(f"     (into a Blender Action: {t_blender / t_b2:.1f}x -> {goal(t_blender / t_b2)})")
     print(f"goal bulk keys >= 10x keyframe_insert loop:        {t_loop / t_bulk:.1f}x -> {goal(t_loop / t_bulk)}")
+    if path.stat().st_size < 1_000_000:
+        print("note: the speed goal is defined on a CMU file over 1 MB; this clip is smaller "
+              "(smoke run), where fixed costs dominate")
     return 0
 
 

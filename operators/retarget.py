@@ -425,6 +425,13 @@ class _RetargetOptionsMixin:
                 pass
 
 
+def _warn_active_action(op, character) -> None:
+    ad = character.animation_data
+    if ad is not None and ad.action is not None:
+        op.report({'WARNING'}, f"{character.name} has the active action {ad.action.name!r}, which plays "
+                               "over the imported clips: push it down or unlink it in the NLA editor")
+
+
 class VOICEANIM_OT_import_bvh(_RetargetOptionsMixin, Operator, ImportHelper):
     """Import BVH files and retarget them onto the selected Voice Anim character (one is created if none is selected). Each file becomes one Action on its own NLA track"""
 
@@ -485,6 +492,7 @@ class VOICEANIM_OT_import_bvh(_RetargetOptionsMixin, Operator, ImportHelper):
             obj.select_set(False)
         character.select_set(True)
         context.view_layer.objects.active = character
+        _warn_active_action(self, character)
         msg = f"Retargeted {len(done)} clip(s) onto {character.name}: {', '.join(done)}"
         if failed:
             msg += f"; {len(failed)} failed: {', '.join(failed)}"
@@ -550,6 +558,7 @@ class VOICEANIM_OT_retarget_armature(_RetargetOptionsMixin, Operator):
             set_scene_fps(scene, 1.0 / result.frame_time)
         name = action.name.split("|")[-1] if "|" in action.name else action.name
         clip = add_clip(character, result, name, scene, src.name, self.update_scene_duration)
+        _warn_active_action(self, character)
         self.report({'INFO'}, f"Retargeted {src.name} ({action.name}, {result.n_frames} frames) "
                               f"onto {character.name} as {clip.name}")
         return {'FINISHED'}

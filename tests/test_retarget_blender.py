@@ -104,6 +104,16 @@ def test_scene_timing_resamples_to_scene_fps(blender, mocap):
     np.testing.assert_allclose(got, res.world_positions[res.n_frames // 2] @ C.T, atol=1e-4)
 
 
+def test_set_scene_timing_keeps_every_frame_and_sets_fps(blender, mocap):
+    bpy = blender
+    assert bpy.ops.voiceanim.import_bvh(filepath=str(mocap / RUN), timing='SET_SCENE') == {'FINISHED'}
+    scene = bpy.context.scene
+    assert scene.render.fps / scene.render.fps_base == pytest.approx(120.0, rel=1e-4)
+    obj = _characters(bpy)[0]
+    strip = obj.animation_data.nla_tracks[0].strips[0]
+    assert strip.frame_end - strip.frame_start + 1 == 129
+
+
 def test_name_collision_gets_suffix_and_newest_plays(blender, mocap):
     bpy = blender
     existing = bpy.data.actions.new("09_03")  # someone's own action, must survive untouched

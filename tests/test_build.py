@@ -21,6 +21,9 @@ sys.path.insert(0, str(ROOT / "scripts"))
 import build  # noqa: E402  scripts/build.py
 import wheels  # noqa: E402  scripts/wheels.py
 
+PY = "%d.%d" % sys.version_info[:2]  # this interpreter = the Blender Python under test
+CP = "cp" + PY.replace(".", "")
+OTHER_CP = {"cp311": "cp313", "cp313": "cp311"}.get(CP, "cp311")
 PLATFORMS = ["linux-x64", "windows-x64", "macos-arm64", "macos-x64"]
 # Packages whose wheels are CPython-version specific: both Blender Pythons must be covered.
 BINARY_PACKAGES = {"cffi", "pocketsphinx"}
@@ -259,11 +262,11 @@ def test_zip_manifest_is_generated_for_its_platform(zips):
 # ---------------------------------------------------------------------------------------------
 # the wheels install and import
 
-def _linux_cp311_wheels(zip_path: Path, dest: Path) -> list[Path]:
-    """Extract the wheels a Linux Blender on Python 3.11 would install from the zip."""
+def _linux_wheels_for_this_python(zip_path: Path, dest: Path) -> list[Path]:
+    """Extract the wheels a Linux Blender on this Python would install from the zip."""
     chosen: dict[str, str] = {}
     for name in zip_wheels(zip_path):
-        if not wheels.wheel_serves(name, "linux-x64", "3.11"):
+        if not wheels.wheel_serves(name, "linux-x64", PY):
             continue
         project = name.split("-", 1)[0]
         # Blender keeps one wheel per project: the lexically greatest of the same version.
@@ -281,8 +284,8 @@ def wheel_venv(zips, tmp_path_factory) -> Path:
     base = getattr(sys, "_base_executable", sys.executable)
     subprocess.run([base, "-m", "venv", "--without-pip", str(root / "venv")], check=True)
     python = root / "venv" / "bin" / "python"
-    files = _linux_cp311_wheels(zips["linux-x64"], root)
-    assert any(f.name.startswith("cffi-2.1.1-cp311") for f in files), files
+    files = _linux_wheels_for_this_python(zips["linux-x64"], root)
+    assert any(f.name.startswith(f"cffi-2.1.1-{CP}") for f in files), files
     subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install", "-q",
                     "--no-index", "--no-deps", "--disable-pip-version-check",
                     *map(str, files)], check=True)
@@ -317,20 +320,18 @@ def test_bundled_wheels_import_in_a_clean_venv(wheel_venv):
 
 
 def test_blender_installs_the_wheels_from_the_zip(addon):
-    """After Install from Disk, Blender's extension site-packages holds the cp311 set."""
+    """After Install from Disk, Blender's extension site-packages holds this Python's set."""
     import bpy
 
     profile = Path(os.environ["BLENDER_USER_RESOURCES"])
-    site = profile / "extensions" / ".local" / "lib" / "python3.11" / "site-packages"
-    if sys.version_info[:2] != (3, 11):
-        pytest.skip("checks the Python 3.11 wheel set")
+    site = profile / "extensions" / ".local" / "lib" / f"python{PY}" / "site-packages"
     installed = sorted(p.name for p in site.glob("*.dist-info"))
     expected = sorted({"cffi-2.1.1", "colorama-0.4.6", "pocketsphinx-5.1.1", "pycparser-3.12",
                        "sounddevice-0.5.6", "srt-3.5.3", "tqdm-4.70.1", "vosk-0.3.45",
                        "websockets-17.4"})
     assert [n[:-len(".dist-info")] for n in installed] == expected
-    assert (site / "_cffi_backend.cpython-311-x86_64-linux-gnu.so").exists()
-    assert not list(site.glob("*cpython-313*"))
+    assert list(site.glob(f"_cffi_backend.cpython-{CP[2:]}-*.so"))
+    assert not list(site.glob(f"**/*cpython-{OTHER_CP[2:]}*"))
     assert bpy.app.version >= (4, 2, 0)
     # Blender puts that folder on sys.path (in real Blender ahead of its own site-packages; with
     # the bpy module it is appended, so the dev venv's copies would win an import here) and
@@ -350,7 +351,7 @@ SYSCONFIG_PLATFORM = {"linux-x64": "linux-x86_64", "windows-x64": "win-amd64",
 
 def test_blenders_own_wheel_selection_per_platform(zips, monkeypatch):
     """Run Blender's install-time filter + de-duplication on each zip's wheel list, as Blender
-    on that platform with Python 3.11 would: one wheel per project, the right one."""
+    on that platform with this Python would: one wheel per project, the right one."""
     import importlib
     import sysconfig
 
@@ -358,7 +359,6 @@ def test_blenders_own_wheel_selection_per_platform(zips, monkeypatch):
 
     ops = importlib.import_module("bl_pkg.bl_extension_ops")
     wheel_manager = importlib.import_module("_bpy_internal.extensions.wheel_manager")
-    assert sys.version_info[:2] == (3, 11), "written for Blender 4.2-5.0 (Python 3.11)"
     for platform, path in zips.items():
         monkeypatch.setattr(sysconfig, "get_platform", lambda p=platform: SYSCONFIG_PLATFORM[p])
         compatible = ops._extensions_wheel_filter_for_this_system(
@@ -369,7 +369,7 @@ def test_blenders_own_wheel_selection_per_platform(zips, monkeypatch):
         assert sorted(projects) == ["cffi", "colorama", "pocketsphinx", "pycparser",
                                     "sounddevice", "srt", "tqdm", "vosk", "websockets"], chosen
         for name in chosen:
-            assert wheels.wheel_pythons(name) & {"3", "3.11"}, (platform, name)
+            assert wheels.wheel_pythons(name) & {"3", PY}, (platform, name)
             assert {"any", platform} & wheels.wheel_platforms(name), (platform, name)
         sounddevice = next(n for n in chosen if n.startswith("sounddevice-"))
         assert sounddevice.endswith("-any.whl") == (platform == "linux-x64"), sounddevice

@@ -33,7 +33,8 @@ from .command_queue import push_command
 from .preferences import get_preferences
 from .props_voice import add_history
 
-DRAIN_INTERVAL = 0.05  # seconds between timer runs while listening
+DRAIN_INTERVAL = 0.02  # seconds between timer runs while listening (a drain costs ~0.2 ms)
+LEVEL_REDRAW_STEP = 0.02  # redraw the sidebar for a level change at least this big
 STOP_TIMEOUT = 3.0     # seconds to wait for the listener thread to end
 
 EXAMPLE_COMMANDS = ("walk", "run", "stop", "turn left", "turn around", "go to the target",
@@ -112,6 +113,8 @@ class ListenSession:
         self.mode = mode  # 'continuous' or 'push_to_talk'
         self.commands_pushed = 0
         self.problem = ""  # listener error or warning last shown in the sidebar
+        self.shown_level = 0.0  # input level at the last redraw
+        self.history_changed = False  # a rejected utterance was added to the history
 
 
 class VoiceController:
@@ -222,15 +225,23 @@ class VoiceController:
             except queue.Empty:
                 break
             pushed += self._take(scene, settings, session, result)
-        settings.input_level = max(0.0, min(1.0, float(getattr(listener, "level", 0.0) or 0.0)))
+        changed = pushed > 0 or ended
+        level = max(0.0, min(1.0, float(getattr(listener, "level", 0.0) or 0.0)))
+        if abs(level - session.shown_level) >= LEVEL_REDRAW_STEP:
+            session.shown_level = level
+            changed = True
+        settings.input_level = level
         problem = getattr(listener, "error", "") or getattr(listener, "warning", "")
         if problem != session.problem:  # e.g. a microphone delivering pure silence (macOS)
             session.problem = problem
             settings.status = problem
+            changed = True
         if ended:
             # the source ended (end of WAV file) or failed: the thread is done, so are we
             self.stop(scene)
-        _tag_redraw()
+        if changed or session.history_changed:
+            session.history_changed = False
+            _tag_redraw()  # only the sidebar regions, and only when something shows a change
         return pushed
 
     def _take(self, scene, settings, session, result) -> int:
@@ -243,6 +254,7 @@ class VoiceController:
             return 0  # silence or garbage the recognizer rejected with no text
         settings.last_text = text
         settings.last_confidence = max(0.0, min(1.0, float(result.confidence)))
+        session.history_changed = True
         command = result.command
         if command is None:  # out of grammar, or rejected (low confidence, too short...)
             note = getattr(result, "reason", "") or "not a command"
@@ -288,6 +300,7 @@ class VOICEANIM_OT_start_listening(Operator):
     bl_options = {'REGISTER'}
 
     _key = None  # push-to-talk key while the modal key listener runs
+    _session = None  # the session this key listener serves
 
     def execute(self, context):
         from ..voice_anim.errors import VoiceAnimError
@@ -313,13 +326,14 @@ class VOICEANIM_OT_start_listening(Operator):
         if result == {'FINISHED'} and prefs.mode == 'PUSH_TO_TALK' and context.window is not None:
             # a modal key listener: holding the push-to-talk key sets the listener talking
             self._key = prefs.push_to_talk_key
+            self._session = controller.session
             context.window_manager.modal_handler_add(self)
             return {'RUNNING_MODAL'}
         return result
 
     def modal(self, context, event):
-        if not controller.listening:
-            return {'FINISHED'}
+        if controller.session is None or controller.session is not self._session:
+            return {'FINISHED'}  # stopped, or restarted (the new start runs its own listener)
         if event.type == self._key and event.value in {'PRESS', 'RELEASE'}:
             talking = event.value == 'PRESS'
             controller.set_talking(talking)
@@ -513,13 +527,18 @@ class VOICEANIM_OT_check_voice_dependencies(Operator):
 
 
 def _tag_redraw():
+    """Redraw the 3D views' sidebars (not the viewports themselves) and the preferences."""
     wm = bpy.context.window_manager
     if wm is None:
         return
     for window in wm.windows:
         for area in window.screen.areas:
-            if area.type in {'VIEW_3D', 'PREFERENCES'}:
+            if area.type == 'PREFERENCES':
                 area.tag_redraw()
+            elif area.type == 'VIEW_3D':
+                for region in area.regions:
+                    if region.type == 'UI':
+                        region.tag_redraw()
 
 
 classes = (

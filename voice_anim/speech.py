@@ -373,16 +373,12 @@ class PocketsphinxEngine(_Engine):
         lm_file = self.workdir / "verify.arpa"
         lm_file.write_text(_arpa(phrases, garbage, self.garbage_mass), encoding="utf-8")
         jsgf = "#JSGF V1.0;\ngrammar commands;\npublic <command> = " + " | ".join(phrases) + ";\n"
-        if self.grammar_dec is None:
-            self.grammar_dec = self.ps.Decoder(self._config(dict=str(dict_file), jsgf=None, lm=None))
-            self.verify_dec = self.ps.Decoder(self._config(dict=str(dict_file), lm=str(lm_file)))
-        else:
-            self.grammar_dec.load_dict(str(dict_file))
-            self.verify_dec.load_dict(str(dict_file))
-            self.verify_dec.add_lm_file("verify", str(lm_file))
-            self.verify_dec.activate_search("verify")
+        # fresh decoders: changing the dictionary of a live pocketsphinx decoder can crash it,
+        # and building these two takes a fraction of a second
+        self.grammar_dec = self.ps.Decoder(self._config(dict=str(dict_file), jsgf=None, lm=None))
         self.grammar_dec.add_jsgf_string("commands", jsgf)
         self.grammar_dec.activate_search("commands")
+        self.verify_dec = self.ps.Decoder(self._config(dict=str(dict_file), lm=str(lm_file)))
 
     def begin(self) -> None:
         self.grammar_dec.start_utt()

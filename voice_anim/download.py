@@ -28,6 +28,7 @@ import stat
 import tempfile
 import threading
 import urllib.error
+import urllib.parse
 import urllib.request
 import zipfile
 from dataclasses import dataclass
@@ -107,7 +108,7 @@ def installed_models(models_dir: str | os.PathLike) -> list[Path]:
 
 def model_name_from_url(url: str) -> str:
     """``.../vosk-model-small-en-us-0.15.zip`` -> ``vosk-model-small-en-us-0.15``."""
-    name = PurePosixPath(urllib.request.urlparse(url).path).name
+    name = PurePosixPath(urllib.parse.urlparse(url).path).name
     if name.lower().endswith(".zip"):
         name = name[:-4]
     if not name or name.startswith(".") or "/" in name or "\\" in name:

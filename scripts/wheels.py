@@ -37,6 +37,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -312,7 +313,7 @@ def resolve(pins: list[Pin], dest_dir: Path | None = None, log=print) -> list[Lo
             dest_dir.mkdir(parents=True, exist_ok=True)
             for name, path in found.items():
                 if not (dest_dir / name).exists():
-                    shutil.move(str(path), dest_dir / name)
+                    _place(path, dest_dir / name, move=True)
                 _to_cache(dest_dir / name, CACHE_DIR)
     return sorted(locked.values(), key=lambda e: e.file)
 
@@ -429,11 +430,21 @@ def write_manifest_wheels(files: list[str], path: Path = MANIFEST) -> bool:
     return False
 
 
-def _link_or_copy(src: Path, dst: Path) -> None:
+def _place(src: Path, dst: Path, move: bool = False) -> None:
+    """Put ``src`` at ``dst`` atomically (hard link, or copy/move to a dot-file + rename), so
+    another build running at the same time never sees a half-written wheel."""
+    tmp = dst.with_name(f".{dst.name}.{os.getpid()}.{threading.get_ident()}.part")
     try:
-        os.link(src, dst)
-    except OSError:
-        shutil.copy2(src, dst)
+        if move:
+            shutil.move(str(src), tmp)
+        else:
+            try:
+                os.link(src, tmp)
+            except OSError:
+                shutil.copy2(src, tmp)
+        os.replace(tmp, dst)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def _from_cache(entry: Locked, dest: Path, cache: Path | None) -> bool:
@@ -443,7 +454,7 @@ def _from_cache(entry: Locked, dest: Path, cache: Path | None) -> bool:
     if entry.via != "sdist" and sha256_of(cached) != entry.sha256:
         return False  # corrupt or foreign: fetch again (and overwrite it)
     dest.mkdir(parents=True, exist_ok=True)
-    _link_or_copy(cached, dest / entry.file)
+    _place(cached, dest / entry.file)
     return True
 
 
@@ -452,9 +463,7 @@ def _to_cache(path: Path, cache: Path | None) -> None:
         return
     try:  # best effort: a read-only or full cache must not fail the build
         cache.mkdir(parents=True, exist_ok=True)
-        target = cache / path.name
-        target.unlink(missing_ok=True)
-        _link_or_copy(path, target)
+        _place(path, cache / path.name)
     except OSError:
         pass
 
@@ -498,7 +507,7 @@ def fetch_missing(locked: list[Locked], pins: list[Pin], dest: Path, log=print,
                 raise WheelsError(f"{entry.file}: sha256 {sha} does not match the lock "
                                   f"{entry.sha256}")
             dest.mkdir(parents=True, exist_ok=True)
-            shutil.move(str(got), dest / entry.file)
+            _place(got, dest / entry.file, move=True)
         _to_cache(dest / entry.file, cache)
 
 
@@ -512,7 +521,8 @@ def verify(locked: list[Locked], dest: Path) -> list[str]:
         elif entry.via != "sdist" and sha256_of(path) != entry.sha256:
             problems.append(f"{path}: sha256 does not match the lock")
     extra = sorted(p.name for p in dest.iterdir()) if dest.exists() else []
-    extra = [name for name in extra if name not in {e.file for e in locked}]
+    extra = [name for name in extra
+             if name not in {e.file for e in locked} and not name.startswith(".")]
     problems += [f"not in the lock: {dest / name}" for name in extra]
     return problems
 
@@ -527,6 +537,8 @@ def ensure(dest: Path = WHEELS_DIR, manifest: Path | None = MANIFEST, log=print,
     dest.mkdir(parents=True, exist_ok=True)
     locked_names = {e.file for e in locked}
     for path in sorted(dest.iterdir()):
+        if path.name.startswith("."):  # another build's file in flight (see _place)
+            continue
         if path.name not in locked_names:  # stale pin or stray file: never ship it
             log(f"  remove  {path.name}")
             if path.is_dir():

@@ -39,6 +39,9 @@ from .character import Y_UP_TO_Z_UP, build_character, is_character
 from .props_retarget import MAPPING_MODES, TIMING_MODES, preset_items
 
 Z_UP_TO_Y_UP = Y_UP_TO_Z_UP.T
+# Marks an Action this module wrote from a retarget result (navigation's "voice_anim_clip" is a
+# keyword tag, set by whoever decides which clip plays what; we leave it alone).
+RETARGETED_PROP = "voice_anim_retargeted"
 
 
 # --------------------------------------------------------------------------- core glue
@@ -198,21 +201,22 @@ def clip_tracks(obj):
         return []
     return [t for t in ad.nla_tracks
             if len(t.strips) == 1 and t.strips[0].action is not None
-            and t.strips[0].action.get("voice_anim_clip")]
+            and t.strips[0].action.get(RETARGETED_PROP)
+            and not t.strips[0].action.get("voice_anim_in_place_of")]  # navigation's copies
 
 
 def add_clip(obj, result, name: str, scene, source_path: str = "", update_duration: bool = True):
     """Write ``result`` as a new clip of character ``obj``: Action + NLA track (newest plays)."""
     start = scene.frame_start
     action = write_result_action(obj, result, name, start)
-    action["voice_anim_clip"] = True
+    action[RETARGETED_PROP] = True
     if source_path:
         action["voice_anim_source"] = source_path
     metrics = clip_metrics_json(result)
     if metrics:
         action["voice_anim_metrics"] = metrics
     ad = obj.animation_data or obj.animation_data_create()
-    if ad.action is not None and ad.action.get("voice_anim_clip"):
+    if ad.action is not None and ad.action.get(RETARGETED_PROP):
         ad.action = None  # an older clip made active for editing; it stays on its NLA track
     keys.push_to_nla(obj, action, start=start, track_name=action.name, mute_others=clip_tracks(obj))
     settings = getattr(getattr(obj, "voice_anim", None), "rig", None)

@@ -312,8 +312,7 @@ def resolve(pins: list[Pin], dest_dir: Path | None = None, log=print) -> list[Lo
         if dest_dir is not None:
             dest_dir.mkdir(parents=True, exist_ok=True)
             for name, path in found.items():
-                if not (dest_dir / name).exists():
-                    _place(path, dest_dir / name, move=True)
+                _place(path, dest_dir / name, move=True)  # replaces an old file of that name
                 _to_cache(dest_dir / name, CACHE_DIR)
     return sorted(locked.values(), key=lambda e: e.file)
 

@@ -74,10 +74,10 @@ def make_rig(bpy, addon, name="Target", limits=True):
     return character.build_character(bpy.context, name, with_body=False, with_limits=limits)
 
 
-def blender_route(bpy, addon, path: Path, mapping) -> tuple[float, int]:
+def blender_route(bpy, addon, path: Path, mapping, limits: bool = False) -> tuple[float, int]:
     """Import + Copy Rotation/Location constraints + visual-keying bake; returns (s, frames)."""
     reset_scene(bpy)
-    rig = make_rig(bpy, addon, limits=False)  # no Limit Rotation: keeps the baseline fast, not ours
+    rig = make_rig(bpy, addon, limits=limits)  # default no Limit Rotation: the faster baseline
     ctx = bpy.context
     t0 = time.perf_counter()
     assert bpy.ops.import_anim.bvh(filepath=str(path)) == {'FINISHED'}
@@ -175,6 +175,8 @@ def main(argv=None) -> int:
         s, frames = blender_route(bpy, addon, path, mp)
         t_blender = min(t_blender, s)
     rows.append(("(a) Blender: import_anim.bvh + Copy Rot/Loc + nla.bake visual", t_blender, None))
+    t_limits = min(blender_route(bpy, addon, path, mp, limits=True)[0] for _ in range(repeat))
+    rows.append(("(a') same onto our character (with its Limit Rotation constraints)", t_limits, "info"))
 
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "out.bvh"
@@ -200,7 +202,7 @@ def main(argv=None) -> int:
     print(f"{'route':66s} {'seconds':>9s} {'ms/frame':>9s} {'speed-up':>9s}")
     print("-" * 96)
     for label, sec, base in rows:
-        ratio = f"{base / sec:8.1f}x" if base else "baseline"
+        ratio = "baseline" if base is None else ("(info)" if base == "info" else f"{base / sec:8.1f}x")
         print(f"{label:66s} {sec:9.3f} {1000 * sec / frames:9.3f} {ratio:>9s}")
     print()
     print(f"{'key writing (' + str(n_keys) + ' keys, ' + str(loop_frames) + ' frames)':66s} "

@@ -131,6 +131,23 @@ def test_pins_are_exact_and_skip_what_blender_ships():
     wheels.check_coverage(pins, lock)
 
 
+def test_dev_venv_tests_the_same_versions_we_ship():
+    """The dev venv (requirements-dev.txt) runs the tests; it must hold the shipped versions."""
+    from packaging.requirements import Requirement
+
+    linux = wheels.TARGET_BY_NAME["linux-x64"].environment(PY)
+    shipped = {p.name: p.version for p in wheels.read_requirements()[0] if p.applies(
+        wheels.TARGET_BY_NAME["linux-x64"], PY)}
+    for line in (ROOT / "requirements-dev.txt").read_text().splitlines():
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        req = Requirement(line)
+        name = wheels.canonical(req.name)
+        if name in shipped and (req.marker is None or req.marker.evaluate(linux)):
+            assert str(req.specifier) == f"=={shipped[name]}", (line, shipped[name])
+
+
 def test_wheels_dir_matches_lock_and_second_sync_is_a_no_op(lock, zips):
     # `zips` ran the sync; a second one must neither fetch nor change anything.
     before = {p.name: p.stat().st_mtime_ns for p in wheels.WHEELS_DIR.iterdir()}

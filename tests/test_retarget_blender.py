@@ -444,3 +444,15 @@ def test_panels_draw_real_properties_and_operators(blender, mocap):
     bpy.types.VOICEANIM_UL_mapping.draw_item(None, bpy.context, _CheckingLayout(bpy, log), settings,
                                              row, 'NONE', settings, "mapping_index")
     assert log == [("label", "Left_Shin"), ("prop", "source")]
+
+
+def test_import_with_preset_and_mapping_errors(blender, mocap):
+    bpy = blender
+    assert bpy.ops.voiceanim.import_bvh(filepath=str(mocap / RUN), mapping_mode='PRESET',
+                                        preset="cmu") == {'FINISHED'}
+    mixamo = min((mocap / "mixamo").glob("*.bvh"), key=lambda p: p.stat().st_size)
+    with pytest.raises(RuntimeError, match=r"cmu.*does not fit"):
+        bpy.ops.voiceanim.import_bvh(filepath=str(mixamo), mapping_mode='PRESET', preset="cmu")
+    with pytest.raises(RuntimeError, match="no mapping file"):
+        bpy.ops.voiceanim.import_bvh(filepath=str(mocap / RUN), mapping_mode='JSON', mapping_file="")
+    assert [a.name for a in bpy.data.actions] == ["09_03"]

@@ -389,6 +389,19 @@ class _RetargetOptionsMixin:
                ('cm', "Centimetres", "Centimetres"), ('inch', "Inches", "Inches"),
                ('mm', "Millimetres", "Millimetres")),
         default='auto')
+    up: EnumProperty(
+        name="Up Axis", description="Up axis of the source (Automatic: head above feet)",
+        items=(('auto', "Automatic", "Detect from the skeleton"), ('Y', "Y", "Y up (BVH convention)"),
+               ('Z', "Z", "Z up"), ('-Z', "-Z", "-Z up"), ('X', "X", "X up"), ('-Y', "-Y", "-Y up")),
+        default='auto')
+    rest: EnumProperty(
+        name="Rest Pose", description="Which source pose lines up with the rig's T-pose",
+        items=(('auto', "Automatic", "The OFFSET pose or frame 0, whichever is closer to a T-pose"),
+               ('first_frame', "First Frame", "Frame 0 (CMU cgspeed files start in a T-pose)"),
+               ('bind', "Bind Pose", "The skeleton's OFFSET (bind) pose")),
+        default='auto')
+    ground: BoolProperty(name="Ground", description="Shift the root so the feet stand on the ground",
+                         default=True)
     update_scene_duration: BoolProperty(
         name="Extend Scene Range", description="Extend the scene's end frame to the end of the clip",
         default=True)
@@ -397,7 +410,8 @@ class _RetargetOptionsMixin:
         _, _, retarget, _, _, _ = _core()
         fps = scene_fps(scene) if self.timing == 'SCENE' else None
         return retarget.RetargetOptions(ik_legs=self.ik_legs, ik_arms=self.ik_arms,
-                                        foot_lock=self.foot_lock, fps=fps, units=self.units)
+                                        foot_lock=self.foot_lock, fps=fps, units=self.units,
+                                        up=self.up, rest=self.rest, ground=self.ground)
 
     def mapping_for(self, context):
         return mapping_spec(self.mapping_mode, self.preset, self.mapping_file,
@@ -410,11 +424,14 @@ class _RetargetOptionsMixin:
         elif self.mapping_mode == 'JSON':
             layout.prop(self, "mapping_file")
         layout.prop(self, "units")
+        layout.prop(self, "up")
+        layout.prop(self, "rest")
         layout.prop(self, "timing")
         row = layout.row(align=True)
         row.prop(self, "ik_legs", toggle=True)
         row.prop(self, "foot_lock", toggle=True)
         row.prop(self, "ik_arms", toggle=True)
+        layout.prop(self, "ground")
         layout.prop(self, "update_scene_duration")
 
     def defaults_from_scene(self, context):

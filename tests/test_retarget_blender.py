@@ -456,3 +456,15 @@ def test_import_with_preset_and_mapping_errors(blender, mocap):
     with pytest.raises(RuntimeError, match="no mapping file"):
         bpy.ops.voiceanim.import_bvh(filepath=str(mocap / RUN), mapping_mode='JSON', mapping_file="")
     assert [a.name for a in bpy.data.actions] == ["09_03"]
+
+
+def test_import_options_reach_the_core(blender, mocap):
+    bpy = blender
+    opts = dict(timing='SOURCE', rest='bind', ground=False, ik_legs=False, foot_lock=False, up='Y',
+                units='cmu')
+    assert bpy.ops.voiceanim.import_bvh(filepath=str(mocap / RUN), **opts) == {'FINISHED'}
+    obj = _characters(bpy)[0]
+    res = retarget.retarget(bvh.read_bvh(mocap / RUN), options=retarget.RetargetOptions(
+        rest='bind', ground=False, ik_legs=False, foot_lock=False, up='Y', units='cmu'))
+    got = _bone_heads(bpy, obj, bpy.context.scene.frame_start + 50)
+    np.testing.assert_allclose(got, res.world_positions[50] @ C.T, atol=1e-4)

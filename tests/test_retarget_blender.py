@@ -468,3 +468,17 @@ def test_import_options_reach_the_core(blender, mocap):
         rest='bind', ground=False, ik_legs=False, foot_lock=False, up='Y', units='cmu'))
     got = _bone_heads(bpy, obj, bpy.context.scene.frame_start + 50)
     np.testing.assert_allclose(got, res.world_positions[50] @ C.T, atol=1e-4)
+
+
+def test_operator_option_drawing_uses_real_properties(blender):
+    from types import SimpleNamespace
+    bpy = blender
+    for cls, op in ((bpy.types.VOICEANIM_OT_import_bvh, bpy.ops.voiceanim.import_bvh),
+                    (bpy.types.VOICEANIM_OT_retarget_armature, bpy.ops.voiceanim.retarget_armature)):
+        for mode in ('AUTO', 'PRESET', 'JSON', 'TABLE'):
+            log = []
+            fake_self = SimpleNamespace(bl_rna=op.get_rna_type(), mapping_mode=mode)
+            cls.draw_options(fake_self, _CheckingLayout(bpy, log))
+            drawn = {name for kind, name in log if kind == "prop"}
+            assert {"mapping_mode", "units", "up", "rest", "timing", "ik_legs", "foot_lock"} <= drawn
+            assert ("preset" in drawn) == (mode == 'PRESET')

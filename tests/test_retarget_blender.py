@@ -237,11 +237,12 @@ def test_ui_classes_registered(blender):
         assert cls.__doc__ and len(cls.__doc__) > 20
 
 
-def test_retarget_armature_reads_hand_keys_without_frame_stepping(blender, addon):
+@pytest.mark.parametrize("mode, on_nla", [('XYZ', False), ('QUATERNION', True)])
+def test_retarget_armature_reads_hand_keys_without_frame_stepping(blender, addon, mode, on_nla):
     bpy = blender
     ops_retarget = importlib.import_module(addon + ".operators.retarget")
     keys = importlib.import_module(addon + ".operators.keys")
-    # a hand-made two-bone armature keyed sparsely with Bezier keys
+    # a hand-made two-bone armature keyed sparsely with Bezier keys, root moving too
     arm = bpy.data.armatures.new("Hand")
     obj = bpy.data.objects.new("Hand", arm)
     bpy.context.collection.objects.link(obj)
@@ -253,12 +254,23 @@ def test_retarget_armature_reads_hand_keys_without_frame_stepping(blender, addon
     b.head, b.tail, b.parent = (0, 0, 1.5), (0.5, 0, 1.5), a
     bpy.ops.object.mode_set(mode='OBJECT')
     pb = obj.pose.bones["arm"]
-    pb.rotation_mode = 'XYZ'
+    root = obj.pose.bones["root"]
+    pb.rotation_mode = mode
     for frame, angle in ((1, 0.0), (11, 1.0), (21, 0.2)):
-        pb.rotation_euler = (0.0, 0.0, angle)
-        pb.keyframe_insert("rotation_euler", frame=frame)
+        if mode == 'QUATERNION':
+            pb.rotation_quaternion = (np.cos(angle / 2), 0.0, 0.0, np.sin(angle / 2))
+            pb.keyframe_insert("rotation_quaternion", frame=frame)
+        else:
+            pb.rotation_euler = (0.0, 0.0, angle)
+            pb.keyframe_insert("rotation_euler", frame=frame)
+        root.location = (0.1 * angle, 0.0, 0.3 * angle)
+        root.keyframe_insert("location", frame=frame)
     action = obj.animation_data.action
-    motion = ops_retarget.motion_from_armature(obj, action)
+    if on_nla:  # motion only on an NLA strip, no active action
+        track = obj.animation_data.nla_tracks.new()
+        track.strips.new("take", 1, action)
+        obj.animation_data.action = None
+    motion = ops_retarget.motion_from_armature(obj)
     assert motion.n_frames == 21
     # compare with Blender's own evaluation at a few frames
     world = motion.world_positions()
@@ -266,10 +278,15 @@ def test_retarget_armature_reads_hand_keys_without_frame_stepping(blender, addon
     for f in (1, 6, 11, 17):
         scene.frame_set(f)
         tail = np.array(obj.matrix_world @ obj.pose.bones["arm"].tail)
+        head = np.array(obj.matrix_world @ obj.pose.bones["root"].head)
         end = world[f - 1, 1] + _end(motion, world, f - 1)
         np.testing.assert_allclose(end, C.T @ tail, atol=1e-4)
-    bezier = [fc for fc in _fcurves(obj, action) if fc.array_index == 2][0]
-    assert keys.read_fcurves(action, 'pose.bones["arm"].rotation_euler', 3, [6.0])[0, 2] == \
+        np.testing.assert_allclose(world[f - 1, 0], C.T @ head, atol=1e-4)
+    prop = "rotation_quaternion" if mode == 'QUATERNION' else "rotation_euler"
+    bezier = [fc for fc in _fcurves(obj, action) if fc.array_index == 2 and fc.data_path.endswith(prop)
+              and '"arm"' in fc.data_path][0]
+    n = 4 if mode == 'QUATERNION' else 3
+    assert keys.read_fcurves(action, f'pose.bones["arm"].{prop}', n, [6.0])[0, 2] == \
         pytest.approx(bezier.evaluate(6.0), abs=1e-6)
 
 

@@ -47,6 +47,7 @@ from .grammar import Grammar, load_grammar
 SAMPLE_RATE = 16000
 FRAME = 160                      # 10 ms analysis frame
 ENGINES = ("pocketsphinx", "vosk")
+DITHER_SIGMA = float(os.environ.get("VOICE_ANIM_DITHER", "24"))   # int16 LSB, about -62 dBFS
 
 
 @dataclass
@@ -165,7 +166,7 @@ class Segmenter:
         return events
 
 
-def dither(samples: np.ndarray, rng: np.random.Generator, sigma: float = 24.0) -> np.ndarray:
+def dither(samples: np.ndarray, rng: np.random.Generator, sigma: float = DITHER_SIGMA) -> np.ndarray:
     """Add a -62 dBFS noise floor: real microphones have one, gated/synthetic audio does not."""
     noisy = samples.astype(np.float64) + rng.normal(0.0, sigma, len(samples))
     return np.clip(np.round(noisy), -32768, 32767).astype(np.int16)
@@ -328,8 +329,10 @@ class PocketsphinxEngine(_Engine):
     _STOP = frozenset({"the", "a", "an", "to", "at", "in"})
 
     def __init__(self, grammar: Grammar, model_dir: str | None = None,
-                 garbage_mass: float = 0.5, min_coverage: float = 0.8):
+                 garbage_mass: float = 0.5, min_coverage: float = 0.8,
+                 grammar_options: dict | None = None):
         ps = _pocketsphinx()
+        self.grammar_options = dict(grammar_options or {})
         self.garbage_mass = garbage_mass
         self.min_coverage = min_coverage
         self.ps = ps
@@ -375,10 +378,12 @@ class PocketsphinxEngine(_Engine):
         jsgf = "#JSGF V1.0;\ngrammar commands;\npublic <command> = " + " | ".join(phrases) + ";\n"
         # fresh decoders: changing the dictionary of a live pocketsphinx decoder can crash it,
         # and building these two takes a fraction of a second
-        self.grammar_dec = self.ps.Decoder(self._config(dict=str(dict_file), jsgf=None, lm=None))
+        self.grammar_dec = self.ps.Decoder(self._config(dict=str(dict_file), jsgf=None, lm=None,
+                                                        **self.grammar_options))
         self.grammar_dec.add_jsgf_string("commands", jsgf)
         self.grammar_dec.activate_search("commands")
-        self.verify_dec = self.ps.Decoder(self._config(dict=str(dict_file), lm=str(lm_file)))
+        self.verify_dec = self.ps.Decoder(self._config(dict=str(dict_file), lm=str(lm_file),
+                                                       fwdflat=False, bestpath=False))
 
     def begin(self) -> None:
         self.grammar_dec.start_utt()
@@ -408,7 +413,7 @@ class PocketsphinxEngine(_Engine):
             return said, command, 0.0, "command covers too little of the speech"
         if support >= 0.5:
             return said, command, support, ""
-        if n_content >= 2 and support >= 0.15:
+        if n_content >= 2 and support >= 0.15 or support >= 0.49 * 0.6:
             # long commands are rarely produced by chance; partial support is enough
             return said, command, 0.5 + support / 2, ""
         return said, command, support, "garbage"
@@ -427,10 +432,23 @@ class PocketsphinxEngine(_Engine):
             if self.grammar.parse(heard, self.names, self.clips, loose=True,
                                   min_coverage=cover) == command:
                 return cover
-        content = [w for w in said.split() if w not in self._STOP]
-        if not content or not toks:
+        return 0.49 * self._phone_similarity(said, heard)
+
+    def _phones(self, text: str) -> list[str]:
+        out: list[str] = []
+        for w in text.split():
+            prons = self.pron.get(re.sub(r"\(\d+\)$", "", w))
+            if prons:
+                out += prons[0].split()
+        return out
+
+    def _phone_similarity(self, said: str, heard: str) -> float:
+        """difflib ratio of the two transcripts' phone strings ("slower" ~ "slow the")."""
+        import difflib
+        a, b = self._phones(said), self._phones(heard)
+        if not a or not b:
             return 0.0
-        return 0.49 * sum(w in set(toks) for w in content) / len(content)
+        return difflib.SequenceMatcher(None, a, b, autojunk=False).ratio()
 
 
 def _arpa(phrases: list[str], garbage: list[str], garbage_mass: float = 0.3) -> str:

@@ -620,3 +620,162 @@ def test_exit_while_listening_stops_the_thread(addon, tmp_path):
     started = next(l for l in proc.stdout.splitlines() if l.startswith("STARTED"))
     assert started != "STARTED []"
     assert "ALIVE_AT_EXIT []" in proc.stdout, proc.stdout
+
+
+# -- drawing: the panel, the history list and the preferences, checked against RNA -------------
+#
+# The bpy module has no window, so Blender never calls draw(). These tests call it with a
+# layout that checks every call against the real RNA definitions of UILayout (function and
+# keyword names, enum values such as icons), every ``prop`` against the data's real properties
+# and every ``operator`` against the registered operators and their properties, and records
+# the text, so a typo in a draw function fails here instead of in front of a user.
+
+class CheckedLayout:
+    def __init__(self, bpy, log: list):
+        object.__setattr__(self, "_bpy", bpy)
+        object.__setattr__(self, "_log", log)
+
+    def __setattr__(self, name, value):
+        props = self._bpy.types.UILayout.bl_rna.properties
+        assert name in props, f"UILayout has no property {name!r}"
+        object.__setattr__(self, name, value)
+
+    def __getattr__(self, name):
+        bpy = self._bpy
+        func = bpy.types.UILayout.bl_rna.functions.get(name)
+        assert func is not None, f"UILayout has no function {name!r}"
+        params = [p for p in func.parameters if not p.is_output]
+
+        def call(*args, **kwargs):
+            bound = dict(zip([p.identifier for p in params], args))
+            bound.update(kwargs)
+            by_name = {p.identifier: p for p in params}
+            for key, value in bound.items():
+                assert key in by_name, f"UILayout.{name}() has no parameter {key!r}"
+                p = by_name[key]
+                if p.type == 'ENUM' and not p.is_enum_flag:
+                    ids = {item.identifier for item in p.enum_items}
+                    assert value in ids, f"UILayout.{name}({key}={value!r}): not one of its values"
+            self._log.append((name, bound))
+            if name == "prop":
+                data, prop = bound["data"], bound["property"]
+                data = getattr(data, "_target", None) or data
+                assert prop in data.bl_rna.properties, f"{data!r} has no property {prop!r}"
+            if name == "operator":
+                category, op = bound["operator"].split(".")
+                operator = getattr(getattr(bpy.ops, category), op)
+                rna = operator.get_rna_type()  # raises when the operator is not registered
+                return CheckedOperatorProps(rna)
+            if name == "template_list":
+                assert hasattr(bpy.types, bound["listtype_name"]), bound["listtype_name"]
+                assert bound["propname"] in bound["dataptr"].bl_rna.properties
+                assert bound["active_propname"] in bound["active_dataptr"].bl_rna.properties
+            if name in {"row", "column", "box", "split", "column_flow", "grid_flow"}:
+                return CheckedLayout(bpy, self._log)
+            return None
+
+        return call
+
+
+class CheckedOperatorProps:
+    def __init__(self, rna):
+        object.__setattr__(self, "_rna", rna)
+
+    def __setattr__(self, name, value):
+        assert name in self._rna.properties, f"operator has no property {name!r}"
+
+
+class _Holder:
+    """``self`` for an unbound draw() call: ``layout`` plus, for the preferences, the real
+    AddonPreferences data (Blender only gives a struct a layout while it draws it)."""
+
+    def __init__(self, layout, target=None):
+        self.layout = layout
+        self._target = target
+
+    def __getattr__(self, name):
+        return getattr(self._target, name)
+
+
+def texts(log) -> str:
+    return "\n".join(str(call.get("text", "")) for name, call in log)
+
+
+def draw_panel(bpy, addon) -> list:
+    panel_cls = importlib.import_module(addon + ".panels.voice").VOICEANIM_PT_voice
+    log = []
+    panel_cls.draw(_Holder(CheckedLayout(bpy, log)), bpy.context)
+    return log
+
+
+def test_panel_draws_each_state(blender, addon, wav_dir, server, models):
+    bpy = blender
+    scene = bpy.context.scene
+    settings = scene.voice_anim.voice
+    prefs = prefs_of(bpy, addon)
+    # idle, with a history and a problem
+    bpy.ops.voiceanim.send_text_command(text="walk")
+    bpy.ops.voiceanim.send_text_command(text="sing a song")
+    log = draw_panel(bpy, addon)
+    shown = texts(log)
+    assert "Not listening" in shown and "Input level" in shown
+    assert any(name == "template_list" for name, _ in log)
+    ops = [call["operator"] for name, call in log if name == "operator"]
+    assert "voiceanim.start_listening" in ops and "voiceanim.send_text_command" in ops
+    assert "voiceanim.download_model" in ops
+    # listening, push to talk
+    prefs.mode = 'PUSH_TO_TALK'
+    voice, _threads = start_quiet_listener(bpy, addon, wav_dir)
+    try:
+        voice.drain_timer()
+        log = draw_panel(bpy, addon)
+        ops = [call["operator"] for name, call in log if name == "operator"]
+        assert "Listening" in texts(log)
+        assert "voiceanim.stop_listening" in ops and "voiceanim.talk" in ops
+    finally:
+        bpy.ops.voiceanim.stop_listening()
+    # vosk without a model: the problem is listed
+    prefs.engine = 'VOSK'
+    prefs.language = 'EN'
+    assert "No vosk model" in texts(draw_panel(bpy, addon)).replace("\n", " ")
+    # a download running: progress and Cancel instead of Download
+    dl = mod(addon, "model_download")
+    body = make_model_zip(extra={f"{MODEL}/am/blob.bin": os.urandom(1_000_000)})
+    dl.downloads.start(server.add(f"/{MODEL}.zip", body, delay=0.05), sha(body), models)
+    try:
+        log = draw_panel(bpy, addon)
+        ops = [call["operator"] for name, call in log if name == "operator"]
+        assert "voiceanim.cancel_model_download" in ops
+        assert any(name == "progress" for name, _ in log)
+    finally:
+        dl.downloads.cancel()
+        if bpy.app.timers.is_registered(dl.poll_timer):
+            bpy.app.timers.unregister(dl.poll_timer)
+
+
+def test_history_rows_draw(blender, addon):
+    bpy = blender
+    settings = bpy.context.scene.voice_anim.voice
+    bpy.ops.voiceanim.send_text_command(text="turn left")
+    bpy.ops.voiceanim.send_text_command(text="sing a song")
+    ul = importlib.import_module(addon + ".panels.voice").VOICEANIM_UL_voice_history
+    for item in settings.history:
+        log = []
+        ul.draw_item(None, bpy.context, CheckedLayout(bpy, log), settings, item, 0, settings,
+                     "history_index", 0)
+        assert item.text in texts(log)
+
+
+def test_preferences_draw(blender, addon):
+    bpy = blender
+    prefs = prefs_of(bpy, addon)
+    prefs_cls = type(prefs)
+    for engine, lang, mode in [('POCKETSPHINX', 'EN', 'CONTINUOUS'), ('POCKETSPHINX', 'KO', 'PUSH_TO_TALK'),
+                               ('VOSK', 'KO', 'CONTINUOUS')]:
+        prefs.engine, prefs.language, prefs.mode = engine, lang, mode
+        log = []
+        prefs_cls.draw(_Holder(CheckedLayout(bpy, log), prefs), bpy.context)
+        props = [call["property"] for name, call in log if name == "prop"]
+        assert {"engine", "language", "model_dir", "input_device", "confidence_threshold",
+                "mode", "model_url", "model_sha256"} <= set(props)
+        assert ("push_to_talk_key" in props) == (mode == 'PUSH_TO_TALK')

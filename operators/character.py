@@ -48,6 +48,9 @@ _BODY_RADII = {
     "Foot": ((0.045, 0.04), (0.04, 0.02)),
 }
 _SIDES = 8
+# Tubes that start before their bone's head (metres along the bone), so the pelvis covers the
+# hip joints and the shoulders meet the chest.
+_BODY_EXTEND = {"Hip": 0.09, "Left_Shoulder": 0.03, "Right_Shoulder": 0.03}
 
 
 def rest_matrices_blender() -> np.ndarray:
@@ -73,7 +76,8 @@ def body_mesh_arrays():
         (hx, hz), (tx, tz) = _radii(name)
         length = float(RIG.lengths[j])
         local = []
-        for y, (rx, rz) in ((0.0, (hx, hz)), (length, (tx, tz))):
+        start = -_BODY_EXTEND.get(name, 0.0)
+        for y, (rx, rz) in ((start, (hx, hz)), (length, (tx, tz))):
             local.append(np.stack([ring[:, 0] * rx, np.full(_SIDES, y), ring[:, 1] * rz], axis=1))
         local = np.concatenate(local)  # (2S, 3): head ring then tail ring
         world = local @ mats[j, :3, :3].T + mats[j, :3, 3]

@@ -194,7 +194,8 @@ def test_wav_turn_left_reaches_the_command_queue_through_the_timer(blender, addo
     settings.source = 'WAV_FILE'
     # said twice, as people repeat a command that was not obeyed: the streaming recognizer
     # sometimes rejects the very first utterance of a session (see the report of this test)
-    settings.wav_path = str(espeak("turn left", wav_dir / "turn_left.wav", repeat=2))
+    settings.wav_path = str(espeak("turn left", wav_dir / "turn_left.wav", voice="en-gb",
+                                   speed=150, repeat=2))
     settings.wav_realtime = False
     before = set(threading.enumerate())
     assert bpy.ops.voiceanim.start_listening() == {'FINISHED'}

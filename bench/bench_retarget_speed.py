@@ -12,7 +12,8 @@ Routes, on the largest CMU file of the corpus (``cmu/02_10.bvh``, 2646 frames, 1
 (c) **key writing alone**, the same retargeted clip written into an Action: bulk
     ``foreach_set`` (``operators/keys.py``) vs a ``pose_bone.keyframe_insert`` loop.
 
-Both sides build the rig before the clock starts (the rig is common to both routes); the
+The routes run interleaved, so load on the shared machine hits them alike. Both sides build
+the rig before the clock starts (the rig is common to both routes); the
 baseline's rig has no Limit Rotation constraints, so its bake evaluates only the 17 copy
 constraints (the conservative choice: it makes the baseline faster, never ours). Each
 timing is the best of ``--repeat`` runs (the machine is shared; best-of is the least noisy).
@@ -153,7 +154,7 @@ def main(argv=None) -> int:
     ap.add_argument("--file", type=Path, default=None, help="BVH file (default: largest CMU file)")
     ap.add_argument("--repeat", type=int, default=None, help="repeats per timing (best of)")
     args = ap.parse_args(argv)
-    repeat = args.repeat or (1 if args.quick else 3)
+    repeat = args.repeat or (1 if args.quick else 5)
     path = args.file or (MOCAP / "cmu" / "09_03.bvh" if args.quick else largest_cmu(MOCAP / "cmu"))
     if not path.is_file():
         print(f"bench_retarget_speed: {path} not found (the shared mocap corpus)", file=sys.stderr)
@@ -169,24 +170,26 @@ def main(argv=None) -> int:
           f"{motion.n_frames} frames, {len(motion.joints)} joints, {path.stat().st_size / 1e6:.2f} MB; "
           f"best of {repeat}; bpy {bpy.app.version_string}")
 
-    rows = []
-    t_blender, frames = float("inf"), 0
-    for _ in range(repeat):
-        s, frames = blender_route(bpy, addon, path, mp)
-        t_blender = min(t_blender, s)
-    rows.append(("(a) Blender: import_anim.bvh + Copy Rot/Loc + nla.bake visual", t_blender, None))
-    t_limits = min(blender_route(bpy, addon, path, mp, limits=True)[0] for _ in range(repeat))
-    rows.append(("(a') same onto our character (with its Limit Rotation constraints)", t_limits, "info"))
-
+    # The routes run interleaved (a, a', b1, b2, a, a', ...) so a load spike on the shared
+    # machine hits every route alike; each keeps its best run.
+    t_blender = t_limits = t_b1 = t_b2 = float("inf")
+    frames, res = 0, None
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "out.bvh"
-        t_b1, res = best_of(repeat, lambda: ours_bvh(path, out))
-    rows.append(("(b1) ours: parse + retarget + IK + write BVH (core)", t_b1, t_blender))
-
-    reset_scene(bpy)
-    rig = make_rig(bpy, addon)
-    t_b2, action = best_of(repeat, lambda: ours_action(bpy, path, rig))
-    rows.append(("(b2) ours: parse + retarget + IK + bulk keys into an Action", t_b2, t_blender))
+        for _ in range(repeat):
+            s, frames = blender_route(bpy, addon, path, mp)
+            t_blender = min(t_blender, s)
+            t_limits = min(t_limits, blender_route(bpy, addon, path, mp, limits=True)[0])
+            s, res = best_of(1, lambda: ours_bvh(path, out))
+            t_b1 = min(t_b1, s)
+            reset_scene(bpy)
+            rig = make_rig(bpy, addon)
+            s, _ = best_of(1, lambda: ours_action(bpy, path, rig))
+            t_b2 = min(t_b2, s)
+    rows = [("(a) Blender: import_anim.bvh + Copy Rot/Loc + nla.bake visual", t_blender, None),
+            ("(a') same onto our character (with its Limit Rotation constraints)", t_limits, "info"),
+            ("(b1) ours: parse + retarget + IK + write BVH (core)", t_b1, t_blender),
+            ("(b2) ours: parse + retarget + IK + bulk keys into an Action", t_b2, t_blender)]
 
     # (c) key writing only, same clip
     reset_scene(bpy)

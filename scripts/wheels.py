@@ -156,6 +156,31 @@ class Locked:
     def version(self) -> str:
         return str(parse_wheel_filename(self.file)[1])
 
+    @property
+    def bundled(self) -> str:
+        """The file name in wheels/ and the manifest (see :func:`bundled_name`)."""
+        return bundled_name(self.file)
+
+
+# Blender 4.2.0 (and early 4.2.x) installs wheels without checking their Python tag: of two
+# same-version wheels of one project it keeps the lexically greatest file name, which would
+# be the cp313 one, whose binary cannot load on its Python 3.11. A PEP 427 build tag ("a
+# tie-breaker if two wheel file names are the same in all other respects") of "0" sorts the
+# newer-Python wheels first, so such a Blender keeps the cp311 wheel. The file content is the
+# unmodified upstream wheel; Blenders that check the Python tag pick by tag as before.
+TIE_BREAK_BUILD_TAG = "0"
+
+
+def bundled_name(upstream: str) -> str:
+    """File name to bundle ``upstream`` under: a build tag on wheels for a newer Python."""
+    name, version, build, _tags = parse_wheel_filename(upstream)
+    pythons = wheel_pythons(upstream)
+    if build or pythons in ({PYTHONS[0]}, {"3"}) or not pythons <= set(PYTHONS):
+        return upstream
+    head, rest = upstream.split("-", 1)
+    ver, tail = rest.split("-", 1)
+    return f"{head}-{ver}-{TIE_BREAK_BUILD_TAG}-{tail}"
+
 
 def canonical(name: str) -> str:
     return re.sub(r"[-_.]+", "-", name).lower()
@@ -312,8 +337,9 @@ def resolve(pins: list[Pin], dest_dir: Path | None = None, log=print) -> list[Lo
         if dest_dir is not None:
             dest_dir.mkdir(parents=True, exist_ok=True)
             for name, path in found.items():
-                _place(path, dest_dir / name, move=True)  # replaces an old file of that name
-                _to_cache(dest_dir / name, CACHE_DIR)
+                target = dest_dir / bundled_name(name)
+                _place(path, target, move=True)  # replaces an old file of that name
+                _to_cache(target, CACHE_DIR, name)
     return sorted(locked.values(), key=lambda e: e.file)
 
 
@@ -391,7 +417,7 @@ def expected_wheels_for(platform: str, locked: list[Locked] | None = None) -> li
     """Locked wheel files that the ``platform`` zip must contain (pure wheels included)."""
     if locked is None:
         locked = read_requirements()[1]
-    return sorted(e.file for e in locked
+    return sorted(e.bundled for e in locked
                   if {"any", platform} & wheel_platforms(e.file))
 
 
@@ -447,22 +473,22 @@ def _place(src: Path, dst: Path, move: bool = False) -> None:
 
 
 def _from_cache(entry: Locked, dest: Path, cache: Path | None) -> bool:
-    cached = cache / entry.file if cache else None
+    cached = cache / entry.file if cache else None  # the cache keeps upstream names
     if cached is None or not cached.is_file():
         return False
     if entry.via != "sdist" and sha256_of(cached) != entry.sha256:
         return False  # corrupt or foreign: fetch again (and overwrite it)
     dest.mkdir(parents=True, exist_ok=True)
-    _place(cached, dest / entry.file)
+    _place(cached, dest / entry.bundled)
     return True
 
 
-def _to_cache(path: Path, cache: Path | None) -> None:
+def _to_cache(path: Path, cache: Path | None, upstream: str) -> None:
     if cache is None:
         return
     try:  # best effort: a read-only or full cache must not fail the build
         cache.mkdir(parents=True, exist_ok=True)
-        _place(path, cache / path.name)
+        _place(path, cache / upstream)
     except OSError:
         pass
 
@@ -471,7 +497,7 @@ def fetch_missing(locked: list[Locked], pins: list[Pin], dest: Path, log=print,
                   cache: Path | None = CACHE_DIR) -> None:
     by_name = {(p.name, p.version): p for p in pins}
     for entry in locked:
-        if (dest / entry.file).exists():
+        if (dest / entry.bundled).exists():
             continue
         if _from_cache(entry, dest, cache):
             log(f"  cached  {entry.file}")
@@ -506,22 +532,22 @@ def fetch_missing(locked: list[Locked], pins: list[Pin], dest: Path, log=print,
                 raise WheelsError(f"{entry.file}: sha256 {sha} does not match the lock "
                                   f"{entry.sha256}")
             dest.mkdir(parents=True, exist_ok=True)
-            _place(got, dest / entry.file, move=True)
-        _to_cache(dest / entry.file, cache)
+            _place(got, dest / entry.bundled, move=True)
+        _to_cache(dest / entry.bundled, cache, entry.file)
 
 
 def verify(locked: list[Locked], dest: Path) -> list[str]:
     """Problems with ``dest`` against the lock (hashes of downloaded wheels are checked)."""
     problems = []
     for entry in locked:
-        path = dest / entry.file
+        path = dest / entry.bundled
         if not path.exists():
             problems.append(f"missing {path}")
         elif entry.via != "sdist" and sha256_of(path) != entry.sha256:
             problems.append(f"{path}: sha256 does not match the lock")
     extra = sorted(p.name for p in dest.iterdir()) if dest.exists() else []
     extra = [name for name in extra
-             if name not in {e.file for e in locked} and not name.startswith(".")]
+             if name not in {e.bundled for e in locked} and not name.startswith(".")]
     problems += [f"not in the lock: {dest / name}" for name in extra]
     return problems
 
@@ -534,7 +560,7 @@ def ensure(dest: Path = WHEELS_DIR, manifest: Path | None = MANIFEST, log=print,
         raise WheelsError(f"{REQUIREMENTS.name} has no lock lines; run scripts/wheels.py --lock")
     check_coverage(pins, locked)
     dest.mkdir(parents=True, exist_ok=True)
-    locked_names = {e.file for e in locked}
+    locked_names = {e.bundled for e in locked}
     for path in sorted(dest.iterdir()):
         if path.name.startswith("."):  # another build's file in flight (see _place)
             continue
@@ -550,7 +576,7 @@ def ensure(dest: Path = WHEELS_DIR, manifest: Path | None = MANIFEST, log=print,
         raise WheelsError("wheels/ does not match the lock:\n  " + "\n  ".join(problems))
     if manifest is not None and write_manifest_wheels(sorted(locked_names), manifest):
         log(f"  updated the wheels list in {manifest.name}")
-    return [dest / e.file for e in locked]
+    return [dest / e.bundled for e in locked]
 
 
 def main(argv=None) -> int:
@@ -573,7 +599,7 @@ def main(argv=None) -> int:
             check_coverage(pins, locked)
             problems = verify(locked, WHEELS_DIR)
             text = MANIFEST.read_text(encoding="utf-8")
-            if manifest_wheels_block([e.file for e in locked]) not in text:
+            if manifest_wheels_block([e.bundled for e in locked]) not in text:
                 problems.append(f"the wheels list in {MANIFEST.name} does not match the lock")
             if problems:
                 print("\n".join(problems), file=sys.stderr)

@@ -106,7 +106,7 @@ def test_manifest_wheels_list_is_the_lock(manifest, lock):
     listed = manifest["wheels"]
     assert listed == sorted(listed)
     assert all(w.startswith("./wheels/") and "\\" not in w and w.endswith(".whl") for w in listed)
-    assert [w[len("./wheels/"):] for w in listed] == sorted(e.file for e in lock)
+    assert [w[len("./wheels/"):] for w in listed] == sorted(e.bundled for e in lock)
 
 
 def test_blender_validates_source_manifest():
@@ -164,19 +164,19 @@ def test_stray_file_in_wheels_dir_is_removed_and_never_shipped(tmp_path, lock):
     dest = tmp_path / "wheels"
     dest.mkdir()
     for entry in lock:  # hard links: no copy of 200 MB
-        os.link(wheels.WHEELS_DIR / entry.file, dest / entry.file)
+        os.link(wheels.WHEELS_DIR / entry.bundled, dest / entry.bundled)
     (dest / "cffi-2.0.0b1-cp311-cp311-manylinux_2_28_x86_64.whl").write_bytes(b"stale")
     messages = []
     wheels.ensure(dest, manifest=None, log=messages.append)
     assert any("remove" in m and "2.0.0b1" in m for m in messages)
-    assert sorted(p.name for p in dest.iterdir()) == sorted(e.file for e in lock)
+    assert sorted(p.name for p in dest.iterdir()) == sorted(e.bundled for e in lock)
 
 
 def test_fresh_checkout_fills_wheels_from_the_cache_without_network(tmp_path, lock):
     cache = tmp_path / "cache"
     cache.mkdir()
-    for entry in lock:
-        os.link(wheels.WHEELS_DIR / entry.file, cache / entry.file)
+    for entry in lock:  # the cache keeps upstream names
+        os.link(wheels.WHEELS_DIR / entry.bundled, cache / entry.file)
     messages = []
     dest = tmp_path / "wheels"
     wheels.ensure(dest, manifest=None, log=messages.append, cache=cache)
@@ -190,10 +190,23 @@ def test_corrupt_cache_entry_is_not_used(tmp_path, lock):
     cache.mkdir()
     (cache / entry.file).write_bytes(b"truncated download")
     assert not wheels._from_cache(entry, tmp_path / "wheels", cache)
-    os.link(wheels.WHEELS_DIR / entry.file, tmp_path / "good.whl")
+    os.link(wheels.WHEELS_DIR / entry.bundled, tmp_path / "good.whl")
     (cache / entry.file).unlink()
     os.link(tmp_path / "good.whl", cache / entry.file)
     assert wheels._from_cache(entry, tmp_path / "wheels", cache)
+
+
+def test_newer_python_wheels_carry_the_tie_break_build_tag(lock):
+    for entry in lock:
+        pythons = wheels.wheel_pythons(entry.file)
+        if pythons == {"3.13"}:
+            assert entry.bundled == entry.file.replace(
+                f"-{entry.version}-", f"-{entry.version}-{wheels.TIE_BREAK_BUILD_TAG}-", 1)
+        else:
+            assert entry.bundled == entry.file, entry.file
+    assert wheels.bundled_name("cffi-2.1.1-cp313-cp313-win_amd64.whl") == \
+        "cffi-2.1.1-0-cp313-cp313-win_amd64.whl"
+    assert wheels.wheel_pythons("cffi-2.1.1-0-cp313-cp313-win_amd64.whl") == {"3.13"}
 
 
 def test_wheel_tag_helpers():
@@ -390,3 +403,23 @@ def test_blenders_own_wheel_selection_per_platform(zips, monkeypatch):
             assert {"any", platform} & wheels.wheel_platforms(name), (platform, name)
         sounddevice = next(n for n in chosen if n.startswith("sounddevice-"))
         assert sounddevice.endswith("-any.whl") == (platform == "linux-x64"), sounddevice
+
+
+def test_blender_4_2_0_keeps_the_python_3_11_wheels(zips):
+    """Blender 4.2.0 filters wheels by platform only, then keeps, per project, the greatest
+    version and then the lexically greatest file name (its de-duplication, unchanged since).
+    The build tag on the cp313 wheels must make it keep the cp311 ones (checked by hand with
+    the bpy 4.2.0 wheel too: it installs _cffi_backend.cpython-311 and imports vosk)."""
+    import importlib
+
+    import bpy  # noqa: F401
+
+    wheel_manager = importlib.import_module("_bpy_internal.extensions.wheel_manager")
+    for platform, path in zips.items():
+        for_platform = [f"/ext/voice_anim/wheels/{n}" for n in zip_wheels(path)
+                        if {"any", platform} & wheels.wheel_platforms(n)]
+        skip = wheel_manager.wheel_list_deduplicate_as_skip_set([("voice_anim", for_platform)])
+        chosen = [Path(w).name for w in for_platform if w not in skip]
+        for package in BINARY_PACKAGES:
+            (name,) = [n for n in chosen if n.startswith(package + "-")]
+            assert wheels.wheel_pythons(name) == {"3.11"}, (platform, name)

@@ -103,18 +103,62 @@ def engine_settings(prefs) -> dict:
 
 
 class ListenSession:
-    """One running listener, the scene it feeds, and what the timer needs to know."""
+    """One listener, the scene it feeds, and what the timer needs to know.
 
-    def __init__(self, recognizer, listener, scene_name: str, threshold: float | None, mode: str):
-        self.recognizer = recognizer
-        self.listener = listener
+    A session may start *loading*: the recognizer (a vosk model takes seconds to load) and the
+    audio source are built on a starter thread, and the timer picks the listener up when it is
+    ready, so Start Listening never freezes the UI. In background mode it is built in place.
+    """
+
+    def __init__(self, scene_name: str, mode: str):
         self.scene_name = scene_name
-        self.threshold = threshold
         self.mode = mode  # 'continuous' or 'push_to_talk'
+        self.recognizer = None
+        self.listener = None
+        self.starter: threading.Thread | None = None
+        self.start_error: Exception | None = None
+        self.cancelled = threading.Event()  # stop() came while still loading
+        self.talking = False  # push-to-talk state, applied once a loading listener is ready
         self.commands_pushed = 0
         self.problem = ""  # listener error or warning last shown in the sidebar
         self.shown_level = 0.0  # input level at the last redraw
         self.history_changed = False  # a rejected utterance was added to the history
+
+    @property
+    def loading(self) -> bool:
+        return self.listener is None and self.start_error is None
+
+    def build(self, spec: dict) -> None:
+        """Make recognizer + source + listener and start it (any thread; no bpy here)."""
+        from ..voice_anim import grammar as grammar_mod
+        from ..voice_anim import speech
+
+        try:
+            grammar = grammar_mod.load_grammar(spec["options"]["lang"])
+            recognizer = speech.make_recognizer(grammar=grammar, **spec["options"])
+            recognizer.set_names(spec["names"], spec["clips"])
+            if spec["wav"] is not None:
+                source = speech.WavFileSource(spec["wav"], realtime=spec["realtime"])
+            else:
+                source = speech.MicrophoneSource(device=spec["device"])
+            listener = speech.Listener(recognizer, source, mode=self.mode)
+            listener.start()
+        except Exception as err:  # handed to the main thread (operator report or sidebar)
+            self.start_error = err
+            return
+        if self.cancelled.is_set():  # stopped while loading: never leave it running
+            listener.stop()
+            listener.join(STOP_TIMEOUT)
+        self.recognizer = recognizer
+        self.listener = listener
+
+    def shut(self) -> None:
+        self.cancelled.set()
+        if self.starter is not None:
+            self.starter.join(STOP_TIMEOUT + 30)  # a model load cannot be interrupted
+        if self.listener is not None:
+            self.listener.stop()
+            self.listener.join(STOP_TIMEOUT)
 
 
 class VoiceController:
@@ -129,21 +173,26 @@ class VoiceController:
     def listening(self) -> bool:
         return self.session is not None
 
-    def start(self, scene, prefs, source_settings) -> ListenSession:
-        """Build recognizer + source + listener from the settings and start listening.
+    def start(self, scene, prefs, source_settings, wait: bool | None = None) -> ListenSession:
+        """Start listening with the current settings.
 
-        Raises ``DependencyMissing`` / ``SpeechError`` with a message for the user.
+        Settings are read and checked here, on the main thread (missing model, WAV file or
+        input device, or engine: ``DependencyMissing`` / ``SpeechError`` with a message for the
+        user). The recognizer is then built in place when ``wait`` (default: in background
+        mode), else on a starter thread; errors found there show in the sidebar status.
         """
-        from ..voice_anim import grammar as grammar_mod
-        from ..voice_anim import speech
-        from ..voice_anim.errors import SpeechError
+        from ..voice_anim.errors import DependencyMissing, SpeechError
 
         self.stop()
         options = engine_settings(prefs)
-        grammar = grammar_mod.load_grammar(options["lang"])
-        recognizer = speech.make_recognizer(grammar=grammar, **options)
+        module = "pocketsphinx" if options["engine"] == "pocketsphinx" else "vosk"
+        if not _importable(module):
+            raise DependencyMissing(f"{module} is not installed, so the {module} engine cannot "
+                                    "listen: pick the other engine in the preferences, or type "
+                                    "commands")
         names, clips = runtime_vocabulary(scene)
-        recognizer.set_names(names, clips)
+        spec = {"options": options, "names": names, "clips": clips, "wav": None,
+                "realtime": False, "device": None}
         if source_settings.source == 'WAV_FILE':
             path = bpy.path.abspath(source_settings.wav_path)
             if not path:
@@ -152,31 +201,37 @@ class VoiceController:
             if not os.path.isfile(path):
                 raise SpeechError(f"WAV file not found: {path}; choose an existing file in the "
                                   "Voice panel (WAV File), or switch the source to Microphone")
-            source = speech.WavFileSource(path, realtime=source_settings.wav_realtime)
+            spec["wav"], spec["realtime"] = path, source_settings.wav_realtime
         else:
             device = prefs.input_device if prefs.input_device not in ('', 'DEFAULT') else None
             if device == 'NONE':
                 from .preferences import input_devices
-                from ..voice_anim.errors import DependencyMissing
                 raise DependencyMissing(input_devices.reason or "no audio input device")
-            if device is not None and device.isdigit():
-                device = int(device)
-            source = speech.MicrophoneSource(device=device)
+            spec["device"] = int(device) if device is not None and device.isdigit() else device
         mode = 'push_to_talk' if prefs.mode == 'PUSH_TO_TALK' else 'continuous'
-        listener = speech.Listener(recognizer, source, mode=mode)
-        listener.start()
+        session = ListenSession(scene.name, mode)
+        if wait is None:
+            wait = bpy.app.background
+        if wait:
+            session.build(spec)
+            if session.start_error is not None:
+                raise session.start_error
+        else:
+            session.starter = threading.Thread(target=session.build, args=(spec,), daemon=True,
+                                               name="voice_anim-listener-start")
+            session.starter.start()
         with self._lock:
-            self.session = ListenSession(recognizer, listener, scene.name, options["threshold"], mode)
+            self.session = session
         if not bpy.app.timers.is_registered(drain_timer):
             bpy.app.timers.register(drain_timer, first_interval=DRAIN_INTERVAL)
         settings = scene.voice_anim.voice
         settings.listening = True
         settings.talking = False
-        settings.status = ""
-        return self.session
+        settings.status = "" if not session.loading else "Loading the speech recognizer..."
+        return session
 
     def stop(self, scene=None, timers: bool = True) -> bool:
-        """Stop listening (thread joined, timer removed). Safe to call when not listening.
+        """Stop listening (threads joined, timer removed). Safe to call when not listening.
 
         ``scene``: also clear its sidebar state (not done from handlers, where data is going).
         ``timers=False`` at interpreter exit, when bpy may already be gone.
@@ -187,8 +242,7 @@ class VoiceController:
             bpy.app.timers.unregister(drain_timer)
         if session is None:
             return False
-        session.listener.stop()
-        session.listener.join(STOP_TIMEOUT)
+        session.shut()
         if scene is not None:
             settings = scene.voice_anim.voice
             settings.listening = False
@@ -199,7 +253,9 @@ class VoiceController:
     def set_talking(self, talking: bool) -> None:
         session = self.session
         if session is not None:
-            session.listener.set_talking(bool(talking))
+            session.talking = bool(talking)  # applied when a loading listener is ready
+            if session.listener is not None:
+                session.listener.set_talking(bool(talking))
 
     # -- main-thread timer -------------------------------------------------------------------
     def drain(self) -> int:
@@ -215,7 +271,20 @@ class VoiceController:
             self.stop()
             return 0
         settings = scene.voice_anim.voice
+        if session.start_error is not None:  # the starter thread failed
+            settings.status = str(session.start_error)
+            print(f"Voice Anim: cannot listen: {session.start_error}")
+            self.stop(scene)
+            _tag_redraw()
+            return 0
+        if session.loading:
+            return 0
         listener = session.listener
+        if settings.status == "Loading the speech recognizer...":
+            settings.status = ""
+            if getattr(session, "talking", False):
+                listener.set_talking(True)
+            _tag_redraw()
         # read before draining: a listener that has ended has queued all it will ever queue
         ended = not getattr(listener, "listening", True)
         pushed = 0
@@ -316,7 +385,8 @@ class VOICEANIM_OT_start_listening(Operator):
         if missing:
             self.report({'WARNING'}, "Not in the model's vocabulary (ignored): " + ", ".join(missing))
         source = "WAV file" if settings.source == 'WAV_FILE' else "microphone"
-        self.report({'INFO'}, f"Listening ({prefs.engine.lower()}, {prefs.language.lower()}, "
+        state = "Starting to listen" if session.loading else "Listening"
+        self.report({'INFO'}, f"{state} ({prefs.engine.lower()}, {prefs.language.lower()}, "
                               f"{source}, {session.mode.replace('_', ' ')})")
         return {'FINISHED'}
 

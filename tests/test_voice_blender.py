@@ -253,6 +253,63 @@ def test_korean_wav_through_vosk_reaches_the_queue(blender, addon, wav_dir):
         bpy.ops.voiceanim.stop_listening()
 
 
+def test_start_in_the_background_does_not_block_and_delivers(blender, addon, wav_dir):
+    """The UI path: the recognizer is built on a starter thread; the timer picks it up."""
+    bpy = blender
+    scene = bpy.context.scene
+    settings = scene.voice_anim.voice
+    prefs = prefs_of(bpy, addon)
+    prefs.engine = 'POCKETSPHINX'
+    settings.source = 'WAV_FILE'
+    settings.wav_path = str(espeak("walk", wav_dir / "walk_twice.wav", repeat=2))
+    settings.wav_realtime = False
+    voice = mod(addon, "voice")
+    before = set(threading.enumerate())
+    session = voice.controller.start(scene, prefs, settings, wait=False)
+    try:
+        assert session.starter is not None and settings.listening
+        assert drain_until(voice, lambda: not voice.controller.listening, timeout=90)
+        assert session.listener is not None and session.start_error is None
+        assert queue_items(scene) and all(q == ({"action": "walk"}, "voice")
+                                          for q in queue_items(scene))
+    finally:
+        voice.controller.stop(scene)
+    assert not any(t.is_alive() for t in new_threads(before))
+
+
+def test_stop_while_the_recognizer_is_loading(blender, addon, wav_dir):
+    bpy = blender
+    scene = bpy.context.scene
+    settings = scene.voice_anim.voice
+    settings.source = 'WAV_FILE'
+    settings.wav_path = str(quiet_wav(wav_dir / "quiet.wav"))
+    settings.wav_realtime = True
+    voice = mod(addon, "voice")
+    before = set(threading.enumerate())
+    session = voice.controller.start(scene, prefs_of(bpy, addon), settings, wait=False)
+    assert voice.controller.stop(scene)  # at once, most likely while still loading
+    assert not any(t.is_alive() for t in new_threads(before))
+    assert session.listener is None or not session.listener.listening
+    assert not bpy.app.timers.is_registered(voice.drain_timer)
+
+
+def test_loading_failure_shows_in_the_sidebar(blender, addon, tmp_path):
+    bpy = blender
+    scene = bpy.context.scene
+    settings = scene.voice_anim.voice
+    bad = tmp_path / "not_audio.wav"
+    bad.write_bytes(b"this is not a RIFF file at all")
+    settings.source = 'WAV_FILE'
+    settings.wav_path = str(bad)
+    voice = mod(addon, "voice")
+    voice.controller.start(scene, prefs_of(bpy, addon), settings, wait=False)
+    assert drain_until(voice, lambda: not voice.controller.listening, timeout=60)
+    assert settings.status and not settings.listening
+    # and the operator (background mode: built in place) reports it as an error
+    with pytest.raises(RuntimeError):
+        bpy.ops.voiceanim.start_listening()
+
+
 def test_push_to_talk_only_hears_while_talking(blender, addon, wav_dir):
     """Push-to-talk through the Talk operator (the modal key listener needs a window)."""
     bpy = blender

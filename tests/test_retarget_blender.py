@@ -499,3 +499,16 @@ def test_operator_option_drawing_uses_real_properties(blender):
             drawn = {name for kind, name in log if kind == "prop"}
             assert {"mapping_mode", "units", "up", "rest", "timing", "ik_legs", "foot_lock"} <= drawn
             assert ("preset" in drawn) == (mode == 'PRESET')
+
+
+def test_speed_bench_quick_smoke_run(mocap):
+    """The speed benchmark runs end to end (--quick); timings are printed, never asserted."""
+    import subprocess
+    import sys
+    from pathlib import Path
+    bench = Path(__file__).resolve().parent.parent / "bench" / "bench_retarget_speed.py"
+    r = subprocess.run([sys.executable, str(bench), "--quick"], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    for row in ("(a) Blender", "(b1) ours", "(b2) ours", "(c0)", "(c1) bulk", "goal bulk keys"):
+        assert row in r.stdout, row

@@ -466,3 +466,29 @@ def test_moving_target_is_reached_without_a_recompute_every_frame():
     st = sim.states()[0]
     assert st.status.startswith("arrived at target")
     assert math.hypot(st.position[0] - 8.0, st.position[1] - 8.0) <= sim.config.arrive_distance
+
+
+def test_head_on_in_a_long_corridor_one_backs_out_and_lets_the_other_pass():
+    # two rooms joined by a corridor one character wide (x in [-4, 4]): no room to pass inside
+    g = Grid(81, 41, cell_size=0.25, origin=(-10.0, -5.0))
+    sim = Simulation(g, SimConfig(clearance=0.05, deadlock_steps=20))
+    walls = [ObstacleSpec("top", (0.0, 2.95), (8.0, 4.6)),
+             ObstacleSpec("bottom", (0.0, -2.95), (8.0, 4.6))]
+    sim.set_obstacles(walls)
+    assert sim.plan.free[20, 40] and not sim.plan.free[21, 40] and not sim.plan.free[19, 40]
+    sim.add_character("a", (-8.0, 0.0))
+    sim.add_character("b", (8.0, 0.5), heading=math.pi)
+    sim.set_targets({"ea": (8.0, 2.0), "we": (-8.0, -2.0)})
+    sim.apply({"action": "select", "character": 1})
+    sim.apply({"action": "go_to", "target": "ea"})
+    sim.apply({"action": "select", "character": 2})
+    sim.apply({"action": "go_to", "target": "we"})
+    backed_off = False
+    for _ in range(1200):
+        states = sim.step(DT)
+        assert min_separation(sim) >= 2 * sim.config.radius - 1e-6
+        backed_off |= any("backing off" in s.status for s in states)
+        if all(s.status.startswith("arrived") for s in states):
+            break
+    assert all(s.status.startswith("arrived") for s in states), [s.status for s in states]
+    assert backed_off and sim.deadlocks >= 1

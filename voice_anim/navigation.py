@@ -165,6 +165,11 @@ class Simulation:
         self._stall = np.zeros(n0, dtype=np.int64)
         self._side_left = np.zeros(n0)
         self._side_sign = np.ones(n0)
+        self._yield_left = np.zeros(n0)  # seconds left backing off after a deadlock
+        self._yield_from = np.zeros(n0, dtype=np.int64)  # ...away from this character
+        self._yield_total = np.zeros(n0)
+        self._swaps = np.zeros(n0, dtype=np.int64)
+        self._yield_start = np.zeros((n0, 2))
         self._priority = np.zeros(n0)
         self._goal: list[str | None] = []
         self._goal_key: list[tuple | None] = []
@@ -209,6 +214,11 @@ class Simulation:
                           ("_priority", float(i)), ("_rates", 1.0)):
             setattr(self, attr, np.append(getattr(self, attr), val))
         self._run = np.append(self._run, False)
+        self._yield_left = np.append(self._yield_left, 0.0)
+        self._yield_from = np.append(self._yield_from, 0)
+        self._yield_total = np.append(self._yield_total, 0.0)
+        self._swaps = np.append(self._swaps, 0)
+        self._yield_start = np.vstack([self._yield_start, xy[None, :]])
         self._arrived = np.append(self._arrived, False)
         self._mode = np.append(self._mode, IDLE)
         self._stall = np.append(self._stall, 0)
@@ -790,6 +800,9 @@ class Simulation:
                     touching = ((sd < 2.0 * cfg.radius + 0.3) & (seu[None, :] < eu[:, None])
                                 ).any(1)
                     arrived |= touching & (eu <= crowd)
+                # close to the goal but hemmed in for a while: that is as close as it gets
+                arrived |= ((self._stall[I] > cfg.deadlock_steps // 2)
+                            & (eu <= 2.0 * cfg.radius + cfg.arrive_distance))
             here = free_here[I]
             for k in np.nonzero(arrived & here)[0]:
                 i = members[k]
@@ -840,13 +853,11 @@ class Simulation:
                 self.deadlocks += 1
                 self._stall[i] = 0
                 self._best[i] = np.inf
-                self._side_left[i] = 1.0
-                self._side_sign[i] = -self._side_sign[i]
-                self._status[i] = "deadlock: side-stepping to let others pass"
+                self._resolve_deadlock(int(i))
             if key[0] != "point":
                 msg = (f"following {self._goal[J[0]]}" if follow
                        else f"going to {self._goal[J[0]]}" + (f" ({note})" if note else ""))
-                for i in J[self._side_left[J] <= 0]:
+                for i in J[(self._side_left[J] <= 0) & (self._yield_left[J] <= 0)]:
                     self._status[i] = msg
         # -- free walkers: keep the heading, turn away from the safety border ----------------
         Fw = np.nonzero((mode == FREE) & free_here)[0]
@@ -888,6 +899,45 @@ class Simulation:
                 want[i] = cfg.walk_speed
                 stop_at[i] = target
                 self._status[i] = "inside an obstacle or its safety border: stepping out"
+        # -- backing off after a deadlock: move away from the blocker, veering to one side,
+        # for as long as it is close (e.g. out of a corridor it cannot pass in) ----------------
+        active, aways = [], []
+        for i in np.nonzero(self._yield_left > 0)[0]:
+            j = int(self._yield_from[i])
+            away = pos[i] - pos[j]
+            gap = float(np.hypot(away[0], away[1]))
+            clear = 2.0 * cfg.radius + 1.2
+            self._yield_total[i] += dt
+            if (gap > clear and self._yield_total[i] > 1.0) or self._yield_total[i] > 15.0:
+                self._yield_left[i] = 0.0
+                if mode[i] == IDLE:
+                    if self._arrived[i] and self._goal_key[i] is not None:
+                        # it had arrived and was pushed off its spot: walk back
+                        mode[i] = GOAL
+                        self._arrived[i] = False
+                        self._status[i] = f"returning to {self._goal[i]}"
+                    else:
+                        self._status[i] = "idle (stepped aside)"
+                continue
+            moved = float(np.hypot(*(pos[i] - self._yield_start[i])))
+            if self._yield_total[i] > 1.5 and moved < 0.3:
+                self._swap_yield(i, j)  # boxed in (a dead end): the other one backs off
+                continue
+            self._yield_left[i] = max(self._yield_left[i] - dt, 0.3 if gap < clear else 0.0)
+            active.append(int(i))
+            aways.append(away / max(gap, 1e-9))
+        if active:
+            A = np.array(active)
+            dirs = self._step_aside_directions(A, np.array(aways))
+            for k, i in enumerate(A):
+                j = int(self._yield_from[i])
+                if not np.isfinite(dirs[k, 0]):  # nowhere to go: the other one backs off
+                    self._swap_yield(int(i), j)
+                    continue
+                desired[i] = dirs[k]
+                want[i] = max(cfg.walk_speed * self._factor[i], base[i])
+                stop_at[i] = np.nan
+                self._status[i] = f"deadlock: backing off to let character {j + 1} pass"
         # -- side-stepping after a deadlock --------------------------------------------------
         side = self._side_left > 0
         if side.any():
@@ -902,7 +952,8 @@ class Simulation:
         u = np.zeros((n, 2))
         u[has_dir] = desired[has_dir] / norm[has_dir, None]
         r = cfg.radius
-        priority = np.arange(n, dtype=np.float64) + n * (self._side_left > 0)
+        priority = np.arange(n, dtype=np.float64) + n * ((self._side_left > 0)
+                                                          | (self._yield_left > 0))
         sense = 2.0 * r + 1.0
         max_move = float(want.max(initial=0.0)) * dt
         pa, pb, prel, pdist = self._close_pairs(pos, max(sense, 2.0 * r + 2.0 * max_move + 0.1))
@@ -999,6 +1050,83 @@ class Simulation:
         out[gy] = slide_y[gy]
         return out
 
+    def _resolve_deadlock(self, i: int) -> None:
+        """Character ``i`` made no progress for ``deadlock_steps`` steps. If someone stands in
+        its way, the lower-priority one of the two (higher number; a character standing idle
+        always counts as lower) backs off; otherwise ``i`` side-steps for a second."""
+        cfg = self.config
+        d = np.hypot(self._pos[:, 0] - self._pos[i, 0], self._pos[:, 1] - self._pos[i, 1])
+        d[i] = np.inf
+        j = int(np.argmin(d)) if len(d) > 1 else -1
+        if j < 0 or d[j] > 2.0 * cfg.radius + 1.0 or self._mode[j] == PLAY:
+            self._side_left[i] = 1.0
+            self._side_sign[i] = -self._side_sign[i]
+            self._status[i] = "deadlock: side-stepping to let others pass"
+            return
+        j_idle = self._mode[j] != GOAL
+        yielder, other = (j, i) if (j_idle or j > i) else (i, j)
+        if self._yield_left[other] > 0 and self._yield_from[other] == yielder:
+            yielder, other = other, yielder  # the pair's last try failed: swap roles
+        self._yield_left[yielder] = 1.0
+        self._yield_from[yielder] = other
+        self._yield_total[yielder] = 0.0
+        self._swaps[yielder] = 0
+        self._yield_start[yielder] = self._pos[yielder]
+        self._yield_left[other] = 0.0
+        self._side_sign[yielder] = -self._side_sign[yielder]
+        self._status[yielder] = f"deadlock: backing off to let character {other + 1} pass"
+
+    def _swap_yield(self, i: int, j: int) -> None:
+        """``i`` cannot back off any further: ``j`` backs off instead (at most 3 swaps)."""
+        self._yield_left[i] = 0.0
+        if self._swaps[i] < 3:
+            self._yield_left[j] = 1.0
+            self._yield_from[j] = i
+            self._yield_total[j] = 0.0
+            self._yield_start[j] = self._pos[j]
+            self._swaps[j] = self._swaps[i] + 1
+
+    def _step_aside_directions(self, I: np.ndarray, away: np.ndarray) -> np.ndarray:
+        """Where yielding characters ``I`` go: out of the other one's line if there is room
+        (90 down to 15 degrees off ``away``, to each one's preferred side first), else straight
+        away; far probes first (real room), then short ones (tight corridors). Rows of NaN
+        where nothing is free."""
+        cfg = self.config
+        plan = self.plan
+        degs = np.radians([90, -90, 75, -75, 60, -60, 45, -45, 30, -30, 15, -15, 0])
+        out = np.full((len(I), 2), np.nan)
+        todo = np.ones(len(I), dtype=bool)
+        x0, y0, x1, y1 = plan.extent
+        for reach in (2.0 * cfg.radius + 0.3, 1.5 * plan.cell_size):
+            a = degs[None, :] * self._side_sign[I][:, None]  # (k, m)
+            dx = away[:, 0, None] * np.cos(a) - away[:, 1, None] * np.sin(a)
+            dy = away[:, 0, None] * np.sin(a) + away[:, 1, None] * np.cos(a)
+            p0 = np.repeat(self._pos[I], len(degs), axis=0)
+            p1 = p0 + reach * np.stack([dx.ravel(), dy.ravel()], 1)
+            ok = ((p1[:, 0] >= x0) & (p1[:, 0] <= x1) & (p1[:, 1] >= y0) & (p1[:, 1] <= y1))
+            ok &= self._visible(p0, p1, 9)
+            # the probe must not land on anyone else (only characters nearby can be hit)
+            rel = self._pos[None, :, :] - self._pos[I][:, None, :]
+            near = (np.abs(rel[..., 0]) < reach + 2.0 * cfg.radius) & (
+                np.abs(rel[..., 1]) < reach + 2.0 * cfg.radius)
+            near[np.arange(len(I)), I] = False
+            cols = np.nonzero(near.any(axis=0))[0]
+            if len(cols):
+                dd = np.hypot(p1[:, None, 0] - self._pos[None, cols, 0],
+                              p1[:, None, 1] - self._pos[None, cols, 1])
+                dd[np.repeat(I, len(degs))[:, None] == cols[None, :]] = np.inf
+                ok &= (dd >= 2.0 * cfg.radius).all(axis=1)
+            ok = ok.reshape(len(I), len(degs)) & todo[:, None]
+            has = ok.any(axis=1)
+            first = np.argmax(ok, axis=1)
+            rows = np.nonzero(has)[0]
+            out[rows, 0] = dx[rows, first[rows]]
+            out[rows, 1] = dy[rows, first[rows]]
+            todo &= ~has
+            if not todo.any():
+                break
+        return out
+
     def _close_pairs(self, pos: np.ndarray, reach: float):
         """Pairs (a < b) of characters closer than ``reach``: indices, pos[b] - pos[a], dist.
         Sorting along x keeps this far below n^2 work for spread-out crowds."""
@@ -1034,8 +1162,13 @@ class Simulation:
                 return new
             a, b = iu[hit], ju[hit]
             moved = np.any(new != old, axis=1)
-            # the lower-priority (larger value) one yields, unless it did not move
+            # whoever walks into the other goes back: if only a's move (against b's old spot)
+            # makes the overlap, a is the culprit, and the same for b; otherwise the
+            # lower-priority (larger value) one yields, unless it did not move
+            a_bad = ((new[a, 0] - old[b, 0]) ** 2 + (new[a, 1] - old[b, 1]) ** 2) < lim2
+            b_bad = ((old[a, 0] - new[b, 0]) ** 2 + (old[a, 1] - new[b, 1]) ** 2) < lim2
             victim = np.where(priority[a] > priority[b], a, b)
+            victim = np.where(a_bad & ~b_bad, a, np.where(b_bad & ~a_bad, b, victim))
             other = np.where(victim == a, b, a)
             victim = np.where(moved[victim], victim, other)
             if not moved[victim].any():

@@ -3,8 +3,8 @@
 Blender extensions cannot pip-install at run time, so the speech stack ships as wheels inside
 the extension zip (``wheels = [...]`` in ``blender_manifest.toml``). Blender's
 ``extension build --split-platforms`` then keeps, per platform zip, only the wheels whose
-platform tag matches, and at install time Blender extracts only the wheels whose Python tag
-matches the running interpreter. So we bundle, for every platform:
+platform tag matches, and at install time Blender (4.3+, later 4.2.x) extracts only the wheels
+whose Python tag matches the running interpreter. So we bundle, for every platform:
 
 * one pure ``py3-none-any`` wheel where the package publishes one (preferred: it serves every
   Blender), and otherwise
@@ -16,6 +16,12 @@ the exact wheel file names and their sha256, written by ``--lock``. A normal run
 locked files that are missing from ``wheels/``, verifies every hash, deletes any file there that
 is not locked, and rewrites the manifest's ``wheels`` list (sorted, ``./wheels/<file>``), so a
 second run is fast, offline and changes nothing.
+
+Wheels for a newer Python than 3.11 get a PEP 427 build tag ("...-2.1.1-0-cp313-...") so that
+Blender 4.2.0, which ignores Python tags and keeps the lexically greatest of same-version wheels,
+keeps the cp311 one (see ``bundled_name``). Verified downloads are also kept in a cache outside
+the checkout (``$VOICE_ANIM_WHEEL_CACHE``, default ``~/.cache/voice_anim/wheels``), so a fresh
+clone on the same machine fills ``wheels/`` without the network.
 
 Packages that Blender itself ships (numpy, requests, urllib3, idna, certifi, charset-normalizer)
 are never bundled: an extension's wheels are put on ``sys.path`` *before* Blender's own

@@ -139,7 +139,11 @@ def write_fcurves(action, data_path: str, index_count: int, frames, values, grou
     for index, fcurve in enumerate(curves):
         points = fcurve.keyframe_points
         if len(points):
-            points.clear()
+            if hasattr(points, "clear"):
+                points.clear()
+            else:  # very old Blender: no clear()
+                for _ in range(len(points)):
+                    points.remove(points[-1], fast=True)
         points.add(n)
         co[:, 1] = values[:, index]
         points.foreach_set("co", co.ravel())

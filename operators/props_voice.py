@@ -51,8 +51,9 @@ class VoiceSceneSettings(PropertyGroup):
                             default=False)
     talking: BoolProperty(name="Talking", description="Push-to-talk: the talk key or button is held",
                           default=False)
-    input_level: FloatProperty(name="Input Level", description="Loudness of the audio input "
-                               "(RMS, 0 to 1)", min=0.0, max=1.0, subtype='FACTOR', default=0.0)
+    input_level: FloatProperty(name="Input Level", description="Loudness of the audio input on "
+                               "a dB meter: 0 = -60 dBFS or quieter, 1 = full scale",
+                               min=0.0, max=1.0, subtype='FACTOR', default=0.0)
     last_text: StringProperty(name="Last Text", description="Text of the last recognized utterance")
     last_confidence: FloatProperty(name="Last Confidence", min=0.0, max=1.0, subtype='FACTOR',
                                    description="Confidence of the last recognized utterance")

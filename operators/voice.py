@@ -34,7 +34,7 @@ from .preferences import get_preferences
 from .props_voice import add_history
 
 DRAIN_INTERVAL = 0.02  # seconds between timer runs while listening (a drain costs ~0.2 ms)
-LEVEL_REDRAW_STEP = 0.02  # redraw the sidebar for a level change at least this big
+LEVEL_REDRAW_STEP = 0.01  # show (and redraw) input level changes at least this big
 STOP_TIMEOUT = 3.0     # seconds to wait for the listener thread to end
 
 EXAMPLE_COMMANDS = ("walk", "run", "stop", "turn left", "turn around", "go to the target",
@@ -48,6 +48,19 @@ def describe(command: dict) -> str:
     action = command.get("action", "?")
     rest = [str(v) for k, v in sorted(command.items()) if k != "action"]
     return " ".join([action.replace("_", " ")] + rest)
+
+
+def level_meter(rms: float, floor_db: float = -60.0) -> float:
+    """RMS (0..1 of full scale) -> meter position 0..1 on a dB scale (-60 dBFS .. 0 dBFS).
+
+    A linear RMS bar barely moves for speech (about -25 dBFS = 0.06); a dB bar reads like a
+    mixer's meter.
+    """
+    import math
+
+    if rms <= 0.0:
+        return 0.0
+    return max(0.0, min(1.0, (20.0 * math.log10(rms) - floor_db) / -floor_db))
 
 
 MAX_RUNTIME_WORDS = 3  # longer object/action names would only add confusable phrases
@@ -119,6 +132,7 @@ class ListenSession:
         self.start_error: Exception | None = None
         self.cancelled = threading.Event()  # stop() came while still loading
         self.talking = False  # push-to-talk state, applied once a loading listener is ready
+        self.ready_shown = False  # the sidebar was told the listener is running
         self.commands_pushed = 0
         self.problem = ""  # listener error or warning last shown in the sidebar
         self.shown_level = 0.0  # input level at the last redraw
@@ -227,7 +241,7 @@ class VoiceController:
         settings = scene.voice_anim.voice
         settings.listening = True
         settings.talking = False
-        settings.status = "" if not session.loading else "Loading the speech recognizer..."
+        settings.status = "Loading the speech recognizer..." if session.loading else ""
         return session
 
     def stop(self, scene=None, timers: bool = True) -> bool:
@@ -280,9 +294,10 @@ class VoiceController:
         if session.loading:
             return 0
         listener = session.listener
-        if settings.status == "Loading the speech recognizer...":
+        if not session.ready_shown:  # first run since the starter thread finished
+            session.ready_shown = True
             settings.status = ""
-            if getattr(session, "talking", False):
+            if session.talking:
                 listener.set_talking(True)
             _tag_redraw()
         # read before draining: a listener that has ended has queued all it will ever queue
@@ -295,11 +310,12 @@ class VoiceController:
                 break
             pushed += self._take(scene, settings, session, result)
         changed = pushed > 0 or ended
-        level = max(0.0, min(1.0, float(getattr(listener, "level", 0.0) or 0.0)))
+        level = level_meter(float(getattr(listener, "level", 0.0) or 0.0))
         if abs(level - session.shown_level) >= LEVEL_REDRAW_STEP:
+            # written only on a visible change: every RNA write tags the scene for an update
             session.shown_level = level
+            settings.input_level = level
             changed = True
-        settings.input_level = level
         problem = getattr(listener, "error", "") or getattr(listener, "warning", "")
         if problem != session.problem:  # e.g. a microphone delivering pure silence (macOS)
             session.problem = problem

@@ -837,3 +837,11 @@ def test_preferences_draw(blender, addon):
         assert {"engine", "language", "model_dir", "input_device", "confidence_threshold",
                 "mode", "model_url", "model_sha256"} <= set(props)
         assert ("push_to_talk_key" in props) == (mode == 'PUSH_TO_TALK')
+
+
+def test_level_meter_is_a_db_scale(blender, addon):
+    meter = mod(addon, "voice").level_meter
+    assert meter(0.0) == 0.0 and meter(1e-6) == 0.0
+    assert meter(1.0) == 1.0
+    assert abs(meter(0.001) - 0.0) < 1e-9          # -60 dBFS
+    assert abs(meter(10 ** (-30 / 20)) - 0.5) < 1e-9  # -30 dBFS: half way

@@ -14,8 +14,19 @@ Design (see issue 4):
   ``set_obstacles`` diffs the obstacle list against the previous frame and the fields update
   incrementally.
 * Stepping is vectorized over characters: look-ahead string pulling along the field's parent
-  pointers, turn-rate-limited heading (or 45-degree octant steps), a local avoidance term,
-  a hard non-overlap constraint, and deadlock detection with side-stepping.
+  pointers, turn-rate-limited heading (or 45-degree octant steps), a local avoidance term
+  (keep right, lower numbers have priority), and a hard non-overlap constraint (of two
+  characters that would overlap, the one that walked into the other stays where it was).
+* Deadlocks: a character whose field distance has not dropped for ``deadlock_steps`` steps
+  is stuck. If someone stands in its way, the lower-priority one of the two (or the one
+  standing idle) backs off, stepping out of the other's line where there is room; in a dead
+  end the roles swap; a character pushed off the spot it had arrived at walks back. With
+  nobody in the way it side-steps for a second.
+* Bad input never raises from ``step``: an unreachable goal sends the character to the
+  closest reachable cell (and on when the map opens), a character inside an obstacle or its
+  border steps out to the nearest free cell, goals inside obstacles snap to the nearest free
+  cell, starts outside the grid are clamped, and a grid with no free cell leaves everyone
+  standing with a status that says so.
 """
 from __future__ import annotations
 
@@ -286,16 +297,15 @@ class Simulation:
         return dict(self._fields)
 
     def states(self) -> list[CharacterState]:
-        """Current states without stepping."""
-        out = []
-        for i, name in enumerate(self._names):
-            out.append(CharacterState(
-                name=name,
-                position=np.array([self._pos[i, 0], self._pos[i, 1], self._z[i]]),
-                heading=float(self._heading[i]), speed=float(self._speed[i]),
-                clip=self._clips[i], clip_rate=float(self._rates[i]), goal=self._goal[i],
-                status=self._status[i], selected=bool(self._selected[i])))
-        return out
+        """Current states without stepping (fresh objects; positions do not alias the sim)."""
+        if not self._names:
+            return []
+        P = np.column_stack([self._pos, self._z])  # a new array: rows are safe to hand out
+        return [CharacterState(name=name, position=p, heading=h, speed=v, clip=c, clip_rate=r,
+                               goal=g, status=st, selected=sel)
+                for name, p, h, v, c, r, g, st, sel in zip(
+                    self._names, P, self._heading.tolist(), self._speed.tolist(), self._clips,
+                    self._rates.tolist(), self._goal, self._status, self._selected.tolist())]
 
     def obstacle_spawn_point(self, where: str = "front",
                              cursor_xy: tuple[float, float] | None = None) -> tuple[float, float]:

@@ -333,7 +333,10 @@ def test_push_to_talk_only_hears_while_talking(blender, addon, wav_dir):
         assert bpy.ops.voiceanim.talk(action='PRESS') == {'FINISHED'}
         assert settings.talking
         # hold while the second "walk" plays, then release: the utterance is flushed
-        assert drain_until(voice, lambda: played() > 3.6, timeout=30)
+        levels = []
+        assert drain_until(voice, lambda: levels.append(settings.input_level) or played() > 3.6,
+                           timeout=30)
+        assert max(levels) > 0.3, "the input meter should move while the word is spoken"
         assert bpy.ops.voiceanim.talk(action='RELEASE') == {'FINISHED'}
         assert not settings.talking
         assert drain_until(voice, lambda: len(settings.history) > 0, timeout=30)

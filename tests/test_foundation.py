@@ -59,16 +59,27 @@ def test_only_relative_imports_inside_the_package(path):
 
 
 def test_core_never_imports_bpy():
+    """voice_anim/ never imports Blender modules. The one exception: a ``cli_*`` command that
+    drives bpy (``bake``, ``retarget --format blend``) may import it inside a function, so that
+    importing the module itself stays bpy-free."""
+    blender_modules = {"bpy", "mathutils", "bmesh", "bpy_extras", "gpu", "addon_utils"}
+
+    def names_of(node):
+        if isinstance(node, ast.Import):
+            return [a.name for a in node.names]
+        if isinstance(node, ast.ImportFrom) and node.level == 0:
+            return [node.module or ""]
+        return []
+
     for path in _python_files("voice_anim"):
         tree = ast.parse(path.read_text(encoding="utf-8"))
+        is_cli = path.name.startswith("cli_")
+        module_level = {id(n) for n in tree.body}
         for node in ast.walk(tree):
-            names = []
-            if isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom) and node.level == 0:
-                names = [node.module or ""]
-            for name in names:
-                assert name.split(".")[0] not in {"bpy", "mathutils", "bmesh", "bpy_extras", "gpu"}, \
+            for name in names_of(node):
+                if name.split(".")[0] not in blender_modules:
+                    continue
+                assert is_cli and id(node) not in module_level, \
                     f"{path}:{node.lineno} imports {name}; the core must stay bpy-free"
 
 

@@ -114,14 +114,30 @@ def insert_key(obj, action, data_path: str, frame: float, values, group: str | N
     bag = _channelbag(obj, action)
     for index, value in enumerate(values):
         fc = _fcurve(bag, data_path, index, group)
-        key = fc.keyframe_points.insert(frame, float(value), options={'FAST', 'REPLACE'})
+        key = fc.keyframe_points.insert(frame, float(value), options={'FAST'})
         key.interpolation = 'LINEAR'
 
 
 def read_fcurves(obj, data_path: str, count: int) -> tuple[np.ndarray, np.ndarray]:
     """Frames (F,) and values (F, count) of ``obj``'s active action, read back in bulk."""
-    action = obj.animation_data.action
-    bag = _channelbag(obj, action)
+    return _read_bag(_channelbag(obj, obj.animation_data.action), data_path, count)
+
+
+def _action_curves(action):
+    """F-curves of an action's first slot (whoever the action was made for)."""
+    for layer in action.layers:
+        for strip in layer.strips:
+            for bag in strip.channelbags:
+                return bag
+    return None
+
+
+def read_fcurves_of_action(action, data_path: str, count: int):
+    """Like :func:`read_fcurves`, for an action on its own (its first slot)."""
+    return _read_bag(_action_curves(action), data_path, count)
+
+
+def _read_bag(bag, data_path: str, count: int):
     frames, columns = None, []
     for index in range(count):
         fc = bag.fcurves.find(data_path, index=index)
@@ -189,7 +205,8 @@ class ClipAction:
 
 def _root_location_curves(action):
     path = f'pose.bones["{ROOT_BONE}"].location'
-    return [fc for fc in action.fcurves if fc.data_path == path]
+    bag = _action_curves(action)
+    return [fc for fc in bag.fcurves if fc.data_path == path] if bag is not None else []
 
 
 def _find_clip_source(keyword: str):
@@ -272,7 +289,7 @@ class SimulationSession:
         self.grid = None
         self.snapshot: _SceneSnapshot | None = None
         self.character_names: list[str] = []
-        self.actions: dict[str, object] = {}         # character -> the run's root action
+        self.actions: dict[str, str] = {}            # character -> name of the run's root action
         self.records: dict[str, _Record] = {}
         self.messages: list[str] = []
         self.spawned: list[str] = []                 # obstacles created by commands, in order
@@ -361,8 +378,8 @@ class SimulationSession:
         for number, goal in goals:
             self._apply_core({"action": "select", "character": number})
             self._apply_core({"action": "go_to", "target": goal})
-        if goals:
-            self._apply_core({"action": "select", "character": "all"})
+        if goals:   # back to the core's default selection: character 1
+            self._apply_core({"action": "select", "character": 1})
 
         for number, obj in enumerate(chars, 1):
             self._prepare_character(obj, number)
@@ -390,7 +407,7 @@ class SimulationSession:
             obj.rotation_mode = 'XYZ'
         obj.voice_anim.nav.number = number
         obj.voice_anim.nav.status = ""
-        self.actions[obj.name] = action
+        self.actions[obj.name] = action.name
         self.records[obj.name] = _Record()
 
     # -- commands -----------------------------------------------------------------------------
@@ -408,10 +425,7 @@ class SimulationSession:
         settings = scene_io.nav_settings(self.scene)
         where = command.get("at", "front")
         cursor = tuple(self.scene.cursor.location)[:2]
-        try:
-            x, y = self.sim.obstacle_spawn_point(where, cursor_xy=cursor)
-        except TypeError:
-            x, y = self.sim.obstacle_spawn_point(where)
+        x, y = self.sim.obstacle_spawn_point(where, cursor_xy=cursor)
         size = settings.obstacle_size
         z = scene_io.ground_height_at(self._geometry, x, y) if self._geometry is not None else 0.0
         obj = make_obstacle_cube(self.scene, (x, y, z + size / 2.0), size)
@@ -437,7 +451,7 @@ class SimulationSession:
         obj = present[name]
         for coll in list(obj.users_collection):
             coll.objects.unlink(obj)
-        self.removed[name] = obj
+        self.removed[name] = obj.name
         self.history.append(("remove", name))
         return f"removed obstacle {name}"
 
@@ -451,7 +465,8 @@ class SimulationSession:
                 if name in self.spawned:
                     self.spawned.remove(name)
                 return f"undid: added obstacle {name}"
-            obj = self.removed.pop(name, None)
+            self.removed.pop(name, None)
+            obj = bpy.data.objects.get(name)
             if obj is not None:
                 scene_io.obstacles_collection(self.scene, create=True).objects.link(obj)
             return f"undid: removed obstacle {name}"
@@ -517,7 +532,7 @@ class SimulationSession:
             nav.clip, nav.speed = str(state.clip), float(state.speed)
             if self.live:
                 self._apply_transform(obj, state.position, heading)
-                action = self.actions[obj.name]
+                action = bpy.data.actions[self.actions[obj.name]]
                 insert_key(obj, action, "location", frame, state.position)
                 insert_key(obj, action, "rotation_euler", frame, self._rotation(obj, heading))
         self._publish_overlay(states)
@@ -555,7 +570,7 @@ class SimulationSession:
             record = self.records[obj.name]
             if not record.frames:
                 continue
-            action = self.actions[obj.name]
+            action = bpy.data.actions[self.actions[obj.name]]
             frames = np.array(record.frames, dtype=float)
             positions = np.array(record.positions)
             rotations = np.array([self._rotation(obj, h) for h in record.headings])
@@ -572,9 +587,9 @@ class SimulationSession:
                    + "; ".join(f"{n}: {self.scene.objects[n].voice_anim.nav.status or 'ok'}"
                                for n in self.character_names if n in self.scene.objects))
         scene_io.nav_settings(self.scene).last_report = summary[:1000]
-        for obj_name in self.removed:   # removed obstacles go for good once the run is kept
-            obj = self.removed[obj_name]
-            if obj.users == 0 or not obj.users_collection:
+        for name in self.removed:   # removed obstacles go for good once the run is kept
+            obj = bpy.data.objects.get(name)
+            if obj is not None and not obj.users_collection:
                 bpy.data.objects.remove(obj)
         self.removed.clear()
         return summary
@@ -594,8 +609,10 @@ class SimulationSession:
                     bpy.data.meshes.remove(mesh)
         self.spawned.clear()
         coll = scene_io.obstacles_collection(scene, create=bool(self.removed))
-        for obj in self.removed.values():
-            if obj.name in snap.obstacles and coll is not None:
+        for name in self.removed:
+            obj = bpy.data.objects.get(name)
+            if obj is not None and name in snap.obstacles and coll is not None \
+                    and obj.name not in coll.objects:
                 coll.objects.link(obj)
         self.removed.clear()
         for name, obj_snap in snap.objects.items():
@@ -629,8 +646,9 @@ class SimulationSession:
             obj.rotation_quaternion = obj_snap.rotation_quaternion
             obj.voice_anim.nav.status = obj_snap.nav_status
             obj.voice_anim.nav.previous_action = obj_snap.previous_action
-        for action in list(self.actions.values()):
-            if action.name in bpy.data.actions and action.users == 0:
+        for name in self.actions.values():
+            action = bpy.data.actions.get(name)
+            if action is not None and action.users == 0:
                 bpy.data.actions.remove(action)
         self.actions.clear()
         items = scene.voice_anim.commands.items
@@ -692,10 +710,12 @@ def layout_clip_strips(obj, record: _Record, clips: dict, fps: float) -> None:
     frames = record.frames
     placed = 0
     for first, end, keyword in _segments(record.clips):
-        clip = clips.get(keyword) or clips.get("walk" if keyword not in ("idle",) else "idle")
+        speed = float(np.mean(record.speeds[first:end]))
+        clip = _clip_for(keyword, speed, clips)
         if clip is None:
             continue
-        rate = float(np.mean(record.rates[first:end])) if keyword != "idle" else 1.0
+        # Stride matching: ground covered per frame = clip root motion played per frame.
+        rate = speed / clip.root_speed if clip.root_speed > 1e-6 else 1.0
         rate = min(max(rate, 0.1), 10.0)
         start = frames[first] - (BLEND_FRAMES / 2.0 if placed else 0.0)
         stop = frames[end - 1] + 1 + (BLEND_FRAMES / 2.0 if end < len(frames) else 0.0)
@@ -711,6 +731,20 @@ def layout_clip_strips(obj, record: _Record, clips: dict, fps: float) -> None:
         strip.blend_in = blend if placed else 0.0
         strip.blend_out = blend if end < len(frames) else 0.0
         placed += 1
+
+
+def _clip_for(keyword: str, speed: float, clips: dict):
+    """The clip to play for the core's clip ``keyword``; close stand-ins when it is missing."""
+    if keyword in clips:
+        return clips[keyword]
+    moving = speed > 0.1
+    fallbacks = {"run": ("walk",), "uneven": ("walk",),
+                 "turn_left": ("walk", "idle") if moving else ("idle", "walk"),
+                 "turn_right": ("walk", "idle") if moving else ("idle", "walk")}
+    for other in fallbacks.get(keyword, ("walk", "idle") if moving else ("idle",)):
+        if other in clips:
+            return clips[other]
+    return None
 
 
 # ---------------------------------------------------------------------------------------------

@@ -89,20 +89,22 @@ def _import_bpy():
     return bpy
 
 
-def _enable_addon(bpy) -> str:
-    """Module name of the enabled add-on: the installed one, else this source tree."""
+def _enable_addon(bpy) -> tuple[str, object | None]:
+    """Module name of the enabled add-on (the installed one, else this source tree) and, when
+    this call registered the source tree, its module (to unregister: a process that exits with
+    it still registered can hang in Blender's shutdown)."""
     for name in bpy.context.preferences.addons.keys():
         if name.startswith("bl_ext.") and name.endswith(".voice_anim"):
-            return name
+            return name, None
     if SOURCE_MODULE in sys.modules:
-        return SOURCE_MODULE
+        return SOURCE_MODULE, None
     spec = importlib.util.spec_from_file_location(
         SOURCE_MODULE, ROOT / "__init__.py", submodule_search_locations=[str(ROOT)])
     module = importlib.util.module_from_spec(spec)
     sys.modules[SOURCE_MODULE] = module
     spec.loader.exec_module(module)
     module.register()
-    return SOURCE_MODULE
+    return SOURCE_MODULE, module
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -126,7 +128,16 @@ def _run(args) -> int:
     frames = parse_frames(args.frames) if args.frames else None
 
     bpy = _import_bpy()
-    module = _enable_addon(bpy)
+    module, registered = _enable_addon(bpy)
+    try:
+        return _bake(bpy, module, args, source, out, frames)
+    finally:
+        if registered is not None:
+            registered.unregister()
+            sys.modules.pop(SOURCE_MODULE, None)
+
+
+def _bake(bpy, module: str, args, source: Path, out: Path, frames) -> int:
     bpy.ops.wm.open_mainfile(filepath=str(source), load_ui=False)
     scene = bpy.data.scenes.get(args.scene) if args.scene else bpy.context.scene
     if scene is None:
@@ -141,9 +152,12 @@ def _run(args) -> int:
         queue.push_command(scene, command, source="cli", frame=frame)
         print(f"queued at frame {frame}: {json.dumps(command)}")
     start, end = frames or (scene.frame_start, scene.frame_end)
-    with bpy.context.temp_override(scene=scene):
-        result = bpy.ops.voiceanim.bake_simulation(use_scene_range=False, frame_start=start,
+    try:
+        with bpy.context.temp_override(scene=scene):
+            result = bpy.ops.voiceanim.bake_simulation(use_scene_range=False, frame_start=start,
                                                        frame_end=end)
+    except RuntimeError as err:   # the operator's own report, e.g. "no characters"
+        raise VoiceAnimError(f"{source}: {str(err).removeprefix('Error: ').strip()}") from None
     if result != {'FINISHED'}:
         raise VoiceAnimError(f"bake of {source} did not finish ({result}); see the messages above")
     print(scene.voice_anim.nav.last_report)

@@ -144,6 +144,8 @@ class Simulation:
         self.plan.free[:] = self._base_free
         self.plan_version = 0
         self.scene_obstacles: list[ObstacleSpec] = []
+        self._scene_signature: tuple | None = None
+        self._extra_signature: tuple | None = None
         self.added_obstacles: list[ObstacleSpec] = []
         self.removed_obstacles: set[str] = set()
         self.targets: dict[str, tuple[float, float]] = {}
@@ -249,6 +251,11 @@ class Simulation:
     def set_obstacles(self, obstacles: list[ObstacleSpec]) -> None:
         """Give the full obstacle list of this frame; only the obstacles that appeared, moved,
         changed size or disappeared are re-rasterized, and the fields update incrementally."""
+        signature = tuple((ob.name, tuple(ob.center), tuple(ob.size), ob.angle)
+                          for ob in obstacles)
+        if signature == self._scene_signature:
+            return  # the same boxes as last frame: nothing to diff
+        self._scene_signature = signature
         self.scene_obstacles = list(obstacles)
         self._sync_obstacles()
 
@@ -732,7 +739,10 @@ class Simulation:
         cfg = self.config
         plan = self.plan
         self.time += dt
-        self._sync_obstacles()
+        extra = (tuple(map(id, self.added_obstacles)), frozenset(self.removed_obstacles))
+        if extra != self._extra_signature:  # added_obstacles / removed_obstacles edited
+            self._extra_signature = extra
+            self._sync_obstacles()
         pos = self._pos
         mode = self._mode
         # finished play clips return to idle

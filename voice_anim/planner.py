@@ -439,9 +439,9 @@ class DistanceField:
         before = self._relax_window(win, before)
         st.total_touched += st.touched
         y0, y1, x0, x1 = win
-        now = d[y0:y1, x0:x1]
-        st.changed = int(np.count_nonzero(~np.isclose(now, before, rtol=0, atol=1e-9)
-                                          & ~(np.isinf(now) & np.isinf(before))))
+        # |now - before| is NaN where both are inf, so those do not count as changed
+        with np.errstate(invalid="ignore"):
+            st.changed = int(np.count_nonzero(np.abs(d[y0:y1, x0:x1] - before) > 1e-9))
         return st
 
     # -- internals ---------------------------------------------------------------------------

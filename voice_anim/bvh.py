@@ -35,6 +35,7 @@ import io
 import os
 import re
 import tempfile
+import warnings as _warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -491,15 +492,18 @@ def _parse(text: str, path: str | None) -> Motion:
 
 
 def _parse_frames(data_lines: list[str], first_line: int, n_ch: int, path, warnings) -> np.ndarray:
-    """Frame rows -> (F, C) array. Fast path: one split + one float conversion."""
+    """Frame rows -> (F, C) array. Fast path: one C-level parse of the whole block
+    (``np.fromstring``), taken only when the block holds plain decimal numbers and nothing else;
+    otherwise one split + one float conversion, then the line-by-line path for errors."""
     blob = "\n".join(data_lines)
-    tokens = blob.split()
     if n_ch == 0:
         return np.zeros((sum(1 for ln in data_lines if ln.strip()), 0))
-    try:
-        values = np.array(tokens, dtype=float)
-    except ValueError:
-        values = None
+    values = _fast_floats(blob)
+    if values is None:
+        try:
+            values = np.array(blob.split(), dtype=float)
+        except ValueError:
+            values = None
     if values is not None and len(values) % n_ch == 0 and np.isfinite(values).all():
         rows = [ln for ln in data_lines if ln.strip()]
         if len(rows) * n_ch != len(values):
@@ -528,6 +532,27 @@ def _parse_frames(data_lines: list[str], first_line: int, n_ch: int, path, warni
                            f"{n_ch} channels", path, lineno)
         frames.append(row)
     return np.array(frames, float).reshape(-1, n_ch)
+
+
+_NUMBER_BYTES = b"0123456789.+-eE \t\n\r\f\v"
+
+
+def _fast_floats(blob: str) -> np.ndarray | None:
+    """All numbers of ``blob`` parsed in C, or None when the block holds anything but decimal
+    numbers and whitespace (letters, nan/inf, separators...) or does not parse to its end; the
+    caller then takes the exact Python ``float`` path, which also locates errors."""
+    try:
+        raw = blob.encode("ascii")
+    except UnicodeEncodeError:
+        return None
+    if raw.translate(None, _NUMBER_BYTES):
+        return None
+    with _warnings.catch_warnings():
+        _warnings.simplefilter("error")  # a partial parse warns (DeprecationWarning): refuse it
+        try:
+            return np.fromstring(raw, dtype=float, sep=" ")
+        except (ValueError, DeprecationWarning):
+            return None
 
 
 def _is_float(s: str) -> bool:

@@ -131,6 +131,11 @@ def score(arrivals, core_times, speech_ends, commands):
             lat.append((t - speech_ends[i]) * 1000)
         else:
             wrong += 1
+            said = commands[i][0] if i is not None else "(before any speech)"
+            print(f"  wrong: said {said!r}, queued {cmd}")
+    for i, (text, _) in enumerate(commands):
+        if i not in credited:
+            print(f"  missed: {text!r}" + (" (first utterance of the session)" if i == 0 else ""))
     for t, cmd in core_times:
         i = owner(t)
         if i is not None and cmd == commands[i][1]:
@@ -161,6 +166,7 @@ def main(argv=None) -> int:
     total_right = total_wrong = total_said = 0
     for voice, speed in voices:
         wav, ends = session_wav(voice, speed, commands)
+        print(f"{voice} {speed} wpm:")
         right, wrong, lat, base, drain = run_session(bpy, voice_mod, wav, ends, commands,
                                                      voice_mod.DRAIN_INTERVAL)
         rows.append((f"{voice} {speed} wpm", right, len(commands), wrong, lat, base, drain))

@@ -47,7 +47,8 @@ from .grammar import Grammar, load_grammar
 SAMPLE_RATE = 16000
 FRAME = 160                      # 10 ms analysis frame
 ENGINES = ("pocketsphinx", "vosk")
-DITHER_SIGMA = float(os.environ.get("VOICE_ANIM_DITHER", "24"))   # int16 LSB, about -62 dBFS
+DITHER_SIGMA = 24.0     # int16 LSB, about -62 dBFS
+TAIL_PAD = 0.3          # s of silence appended before a batch (whole-utterance) decode
 
 
 @dataclass
@@ -179,9 +180,12 @@ class _Engine:
     """One decoding backend. Subclasses implement the four hooks; the base does segmentation."""
 
     engine = ""
+    batch = False          # True: decode the whole utterance at its end instead of while spoken
 
     def begin(self) -> None: ...
     def feed(self, pcm: bytes) -> None: ...
+    def begin_live(self) -> None: ...            # batch engines: searches that run while spoken
+    def feed_live(self, pcm: bytes) -> None: ...
     def finish(self) -> tuple[str, dict | None, float, str]:
         """-> (text, command or None, confidence, reject reason)."""
         raise NotImplementedError
@@ -206,6 +210,7 @@ class SegmentedRecognizer:
         self._names_dirty = False
         self._proc = 0.0
         self._utt_open = False
+        self._buffer: list[np.ndarray] = []
 
     # -- Recognizer API ----------------------------------------------------------------------
     @property
@@ -229,7 +234,8 @@ class SegmentedRecognizer:
             self.engine.rebuild()
 
     def reset(self) -> None:
-        if self._utt_open:
+        self._buffer = []
+        if self._utt_open and (not self.engine.batch or getattr(self.engine, "_live", False)):
             try:
                 self.engine.finish()
             except Exception:  # noqa: BLE001 - abandoning the utterance anyway
@@ -246,15 +252,26 @@ class SegmentedRecognizer:
         for kind, value in self.segmenter.process(samples):
             t0 = time.perf_counter()
             if kind == "start":
-                self.engine.begin()
+                self._buffer = []
+                self.engine.begin_live()
+                if not self.engine.batch:
+                    self.engine.begin()
                 self._utt_open = True
                 self._proc = 0.0
             elif kind == "audio" and self._utt_open:
-                self.engine.feed(dither(value, self._rng).tobytes())
+                self._feed(value)
             elif kind == "end" and self._utt_open:
                 self._pending.append(self._finish(int(value)))
             self._proc += time.perf_counter() - t0
         return self._pending.popleft() if self._pending else None
+
+    def _feed(self, samples: np.ndarray) -> None:
+        pcm = dither(samples, self._rng)
+        if self.engine.batch:
+            self._buffer.append(pcm)
+            self.engine.feed_live(pcm.tobytes())
+        else:
+            self.engine.feed(pcm.tobytes())
 
     def flush(self) -> Recognition | None:
         """End the current utterance now (end of file, push-to-talk released)."""
@@ -262,7 +279,7 @@ class SegmentedRecognizer:
             t0 = time.perf_counter()
             rest = self.segmenter._rest
             if len(rest):
-                self.engine.feed(dither(rest, self._rng).tobytes())
+                self._feed(rest)
             self._proc += time.perf_counter() - t0
             self._pending.append(self._finish(self.segmenter.frames_total))
             self.segmenter.in_speech = False
@@ -277,6 +294,16 @@ class SegmentedRecognizer:
         end = end_frame * FRAME / SAMPLE_RATE
         voiced = seg.voiced_frames / 100.0
         self.engine.voiced_frames = seg.voiced_frames
+        if self.engine.batch:
+            # whole-utterance decoding: batch cepstral mean normalisation is much more
+            # accurate on short commands than pocketsphinx's live CMN estimate
+            self.engine.begin()
+            # 0.3 s of trailing (dithered) silence: without it the FSG search often ends
+            # inside a longer phrase ("select ...") instead of the word said ("slower")
+            self._buffer.append(dither(np.zeros(int(TAIL_PAD * SAMPLE_RATE), np.int16), self._rng))
+            audio = np.concatenate(self._buffer)
+            self.engine.feed(audio.tobytes(), full=True)
+            self._buffer = []
         text, command, conf, reason = self.engine.finish()
         self._utt_open = False
         if self._names_dirty:
@@ -326,6 +353,7 @@ class PocketsphinxEngine(_Engine):
     """Grammar FSG search + garbage-word n-gram verification search (see module docstring)."""
 
     engine = "pocketsphinx"
+    batch = True
     _STOP = frozenset({"the", "a", "an", "to", "at", "in"})
 
     def __init__(self, grammar: Grammar, model_dir: str | None = None,
@@ -385,15 +413,28 @@ class PocketsphinxEngine(_Engine):
         self.verify_dec = self.ps.Decoder(self._config(dict=str(dict_file), lm=str(lm_file),
                                                        fwdflat=False, bestpath=False))
 
+    # The verification search runs while the user speaks (live CMN is good enough to tell
+    # garbage from commands); the grammar search decodes the whole utterance at its end with
+    # batch CMN, which is what makes short commands accurate, and is cheap (small FSG).
+    def begin_live(self) -> None:
+        self.verify_dec.start_utt()
+        self._live = True
+
+    def feed_live(self, pcm: bytes) -> None:
+        self.verify_dec.process_raw(pcm, False, False)
+
     def begin(self) -> None:
         self.grammar_dec.start_utt()
-        self.verify_dec.start_utt()
+        if not getattr(self, "_live", False):
+            self.verify_dec.start_utt()
 
     def feed(self, pcm: bytes, full: bool = False) -> None:
         self.grammar_dec.process_raw(pcm, False, full)
-        self.verify_dec.process_raw(pcm, False, full)
+        if not getattr(self, "_live", False):
+            self.verify_dec.process_raw(pcm, False, full)
 
     def finish(self):
+        self._live = False
         self.grammar_dec.end_utt()
         self.verify_dec.end_utt()
         h1, h2 = self.grammar_dec.hyp(), self.verify_dec.hyp()
@@ -571,7 +612,7 @@ class VoskEngine(_Engine):
     def begin(self) -> None:
         pass  # KaldiRecognizer starts a new utterance after FinalResult/Reset by itself
 
-    def feed(self, pcm: bytes) -> None:
+    def feed(self, pcm: bytes, full: bool = False) -> None:
         self.rec.AcceptWaveform(pcm)
 
     def finish(self):
@@ -618,7 +659,7 @@ def make_recognizer(engine: str = "pocketsphinx", lang: str = "en", model_dir: s
             raise SpeechError(f"vosk model folder {model_dir} does not exist; choose an unpacked "
                               f"vosk model folder")
         eng = VoskEngine(grammar, model_dir)
-        default_threshold = 0.0
+        default_threshold = 0.9
     else:
         raise SpeechError(f"unknown speech engine {engine!r}; choose one of {', '.join(ENGINES)}")
     rec = SegmentedRecognizer(eng, grammar, default_threshold if threshold is None else threshold)
@@ -712,12 +753,11 @@ def recognize_utterance(recognizer: SegmentedRecognizer, samples: np.ndarray) ->
     a, b = starts[0] * FRAME, min(len(samples), ends[-1] * FRAME)
     rec = recognizer
     rec.reset()
-    rec.engine.begin()
     rec._utt_open = True
-    if isinstance(rec.engine, PocketsphinxEngine):   # batch CMN over the whole clip
-        rec.engine.feed(dither(samples[a:b], rec._rng).tobytes(), full=True)
-    else:
-        rec.engine.feed(dither(samples[a:b], rec._rng).tobytes())
+    rec._buffer = [dither(samples[a:b], rec._rng)]   # files: every search in batch mode
+    if not rec.engine.batch:
+        rec.engine.begin()
+        rec.engine.feed(rec._buffer.pop().tobytes())
     rec.segmenter.utt_start = starts[0]
     rec.segmenter.voiced_frames = voiced
     rec._proc = 0.0

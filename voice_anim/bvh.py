@@ -133,9 +133,9 @@ class Motion:
             idx = np.array([m[0] for m in members])
             cols = np.array([m[1] for m in members])  # (G, n)
             ang = np.radians(self.channel_data[:, cols])  # (F, G, n)
-            q = rot.qidentity(ang.shape[:2])
-            for k, axis in enumerate(axes):  # channel list is outermost first: R = R1 R2 R3
-                q = rot.qmul(q, rot.axis_quat(axis, ang[..., k]))
+            q = rot.axis_quat(axes[0], ang[..., 0])
+            for k in range(1, len(axes)):  # channel list is outermost first: R = R1 R2 R3
+                q = rot.qmul_axis(q, axes[k], ang[..., k])
             out[:, idx] = q
         return out
 
@@ -154,18 +154,20 @@ class Motion:
     # ----------------------------------------------------------------- world values
     def world_transforms(self) -> tuple[np.ndarray, np.ndarray]:
         """(world_rotations (F,J,4), world_positions (F,J,3)) by forward kinematics."""
-        lq = self.local_rotations()
-        lp = self.local_positions()
+        # joint-major (J, F, .) copies: every per-joint step then reads contiguous memory
+        lq = np.ascontiguousarray(self.local_rotations().transpose(1, 0, 2))
+        lp = np.ascontiguousarray(self.local_positions().transpose(1, 0, 2))
         wq = np.empty_like(lq)
         wp = np.empty_like(lp)
         for i, p in enumerate(self.parents):  # parents come first in file order
             if p < 0:
-                wq[:, i] = lq[:, i]
-                wp[:, i] = lp[:, i]
+                wq[i] = lq[i]
+                wp[i] = lp[i]
             else:
-                wq[:, i] = rot.qmul(wq[:, p], lq[:, i])
-                wp[:, i] = wp[:, p] + rot.qrot(wq[:, p], lp[:, i])
-        return wq, wp
+                wq[i] = rot.qmul(wq[p], lq[i])
+                wp[i] = wp[p] + rot.qrot(wq[p], lp[i])
+        return (np.ascontiguousarray(wq.transpose(1, 0, 2)),
+                np.ascontiguousarray(wp.transpose(1, 0, 2)))
 
     def world_positions(self) -> np.ndarray:
         return self.world_transforms()[1]

@@ -22,7 +22,7 @@ __all__ = [
     "qmul", "qconj", "qinv", "qnormalize", "qrot", "qidentity", "qfrom_axis_angle",
     "qbetween", "qto_matrix", "qfrom_matrix", "qfrom_euler", "qto_euler", "matrix_from_euler",
     "matrix_to_euler", "qcontinuous", "unwrap_euler", "qangle", "bvh_channel_order_to_applied",
-    "qslerp", "axis_quat",
+    "qslerp", "axis_quat", "qmul_axis", "qaxis",
 ]
 
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
@@ -57,6 +57,50 @@ def qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     out[..., 1] = aw * bx + ax * bw + ay * bz - az * by
     out[..., 2] = aw * by - ax * bz + ay * bw + az * bx
     out[..., 3] = aw * bz + ax * by - ay * bx + az * bw
+    return out
+
+
+def qmul_axis(q: np.ndarray, axis: str, angle: np.ndarray, *, left: bool = False) -> np.ndarray:
+    """``q * axis_quat(axis, angle)`` (or ``axis_quat(axis, angle) * q`` with ``left``) without
+    building the sparse axis quaternion: 8 products instead of 16."""
+    q = np.asarray(q, float)
+    half = 0.5 * np.asarray(angle, float)
+    c, s = np.cos(half), np.sin(half)
+    out = np.empty(np.broadcast_shapes(q.shape, c.shape + (4,)))
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    k = _AXIS[axis]
+    # sign of the cross-product terms: q * e_k has +s for the cyclic successor, the reverse for left
+    i1, i2 = 1 + (k + 1) % 3, 1 + (k + 2) % 3
+    v = (x, y, z)
+    qk, q1, q2 = v[k], v[(k + 1) % 3], v[(k + 2) % 3]
+    out[..., 0] = w * c - qk * s
+    out[..., 1 + k] = qk * c + w * s
+    if left:
+        out[..., i1] = q1 * c - q2 * s
+        out[..., i2] = q2 * c + q1 * s
+    else:
+        out[..., i1] = q1 * c + q2 * s
+        out[..., i2] = q2 * c - q1 * s
+    return out
+
+
+def qaxis(q: np.ndarray, k: int) -> np.ndarray:
+    """``qrot(q, e_k)``: the k-th basis axis rotated by unit ``q`` (a rotation-matrix column)."""
+    q = np.asarray(q, float)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    out = np.empty(q.shape[:-1] + (3,))
+    if k == 0:
+        out[..., 0] = 1 - 2 * (y * y + z * z)
+        out[..., 1] = 2 * (x * y + w * z)
+        out[..., 2] = 2 * (x * z - w * y)
+    elif k == 1:
+        out[..., 0] = 2 * (x * y - w * z)
+        out[..., 1] = 1 - 2 * (x * x + z * z)
+        out[..., 2] = 2 * (y * z + w * x)
+    else:
+        out[..., 0] = 2 * (x * z + w * y)
+        out[..., 1] = 2 * (y * z - w * x)
+        out[..., 2] = 1 - 2 * (x * x + y * y)
     return out
 
 
@@ -178,9 +222,11 @@ def qfrom_euler(angles: np.ndarray, order: str) -> np.ndarray:
     ``order`` may have fewer than three axes (a locked joint, e.g. ``'X'`` or ``'YX'``).
     """
     angles = np.asarray(angles, float)
-    q = qidentity(angles.shape[:-1])
-    for i, axis in enumerate(order):
-        q = qmul(axis_quat(axis, angles[..., i]), q)
+    if not order:
+        return qidentity(angles.shape[:-1])
+    q = axis_quat(order[0], angles[..., 0])
+    for i in range(1, len(order)):
+        q = qmul_axis(q, order[i], angles[..., i], left=True)
     return q
 
 

@@ -137,6 +137,7 @@ class Simulation:
         self.margin = cfg.radius + cfg.clearance
         self.plan = Grid(grid.width, grid.height, grid.cell_size, grid.origin)
         self.plan.heights[:] = grid.heights
+        self._flat_ground = bool((grid.heights == grid.heights.flat[0]).all())
         # static walls of the user's grid, inflated by the safety margin
         self._base_free = grid.free & ~grid.clearance(self.margin)
         self._cover = np.zeros((grid.height, grid.width), dtype=np.int32)
@@ -276,6 +277,7 @@ class Simulation:
                                "ground?); fill the misses before passing them")
         self.plan.heights[:] = heights
         self.grid.heights[:] = heights
+        self._flat_ground = bool((heights == heights.flat[0]).all())
         self._z = self.plan.height_at(self._pos) if len(self._names) else self._z
         self.plan_version += 1
 
@@ -687,6 +689,8 @@ class Simulation:
         cx, cy = plan.world_to_cells(pts.reshape(-1, 2))
         ok = plan.free[cy, cx].reshape(len(p0), samples).all(axis=1)
         # ...and never cross a height step or slope the planner treats as a wall
+        if self._flat_ground:
+            return ok
         h = plan.heights[cy, cx].reshape(len(p0), samples)
         dh = np.abs(np.diff(h, axis=1))
         if dh.size and dh.max() > 0:
@@ -697,25 +701,42 @@ class Simulation:
                    & (dh <= cfg.max_slope * np.maximum(run, plan.cell_size) + 1e-9)).all(1)
         return ok
 
-    def _waypoints(self, f: DistanceField, I: np.ndarray, cx, cy) -> np.ndarray:
-        """Look-ahead string pulling: the farthest of the cells 1, 2, 4, 8, 16 steps down the
-        field that is in straight line of sight (grid cells only in octant mode)."""
-        plan = self.plan
-        xs, ys = cx[I], cy[I]
-        pos = self._pos[I]
+    def _marks(self) -> tuple[int, ...]:
         smooth = self.config.smoothing == "string_pull" and self.config.heading_mode == "smooth"
-        marks = (1, 2, 4, 8, 16) if smooth else (1,)
-        wx, wy = f.next_cells(xs, ys, 1)
-        best = np.stack([wx, wy], 1).astype(np.float64)
-        done = 1
-        for m in marks[1:]:
+        return (1, 2, 4, 8, 16) if smooth else (1,)
+
+    def _candidates(self, f: DistanceField, I: np.ndarray, cx, cy) -> np.ndarray:
+        """World points 1, 2, 4, 8, 16 steps down the field from each character's cell
+        (just the next cell in octant mode or without smoothing): (marks, len(I), 2)."""
+        plan = self.plan
+        marks = self._marks()
+        wx, wy = cx[I], cy[I]
+        out = np.empty((len(marks), len(I), 2))
+        done = 0
+        for k, m in enumerate(marks):
             wx, wy = f.next_cells(wx, wy, m - done)
             done = m
-            cand = np.stack([wx, wy], 1).astype(np.float64)
-            world = plan.origin + cand * plan.cell_size
-            vis = self._visible(pos, world, 2 * m + 1)
-            best[vis] = cand[vis]
-        return np.asarray(plan.origin) + best * plan.cell_size
+            out[k, :, 0] = plan.origin[0] + wx * plan.cell_size
+            out[k, :, 1] = plan.origin[1] + wy * plan.cell_size
+        return out
+
+    def _string_pull(self, J, cand, goal, stop, desired, stop_at) -> None:
+        """Look-ahead string pulling for the goal seekers ``J``: aim at the farthest
+        candidate in straight line of sight, or at the goal point itself when it is in
+        sight (``goal`` rows of NaN: too far to try)."""
+        pos = self._pos[J]
+        best = cand[0].copy()
+        for k, m in enumerate(self._marks()[1:], 1):
+            vis = self._visible(pos, cand[k], 2 * m + 1)
+            best[vis] = cand[k][vis]
+        near = np.nonzero(np.isfinite(goal[:, 0]))[0]
+        if len(near):
+            vis = self._visible(pos[near], goal[near], 33)
+            hit = near[vis]
+            best[hit] = goal[hit]
+            s = hit[stop[hit]]
+            stop_at[J[s]] = goal[s]
+        desired[J] = best - pos
 
     # -- stepping ----------------------------------------------------------------------------
     def step(self, dt: float) -> list[CharacterState]:
@@ -784,6 +805,7 @@ class Simulation:
         for key in list(self._fields):
             if key not in groups and key not in keep:
                 del self._fields[key]
+        seek_J, seek_cand, seek_goal, seek_stop = [], [], [], []
         for key, members in groups.items():
             I = np.array(members)
             cell, gpt, note = self._goal_point(key)
@@ -850,18 +872,15 @@ class Simulation:
             if not go.any():
                 continue
             J = I[go]
-            wp = self._waypoints(f, J, cx, cy)
             dj = dist[go]
+            # look-ahead candidates now; the line-of-sight tests run once for all groups below
+            seek_J.append(J)
+            seek_cand.append(self._candidates(f, J, cx, cy))
             # the last stretch aims at the goal point itself
-            near_goal = dj * plan.cell_size <= 16 * plan.cell_size
-            if near_goal.any():
-                vis = self._visible(pos[J[near_goal]], np.broadcast_to(gpt, (near_goal.sum(), 2)),
-                                    33)
-                sub = J[near_goal][vis]
-                wp[np.nonzero(near_goal)[0][vis]] = gpt
-                if not follow:
-                    stop_at[sub] = gpt
-            desired[J] = wp - pos[J]
+            g = np.full((len(J), 2), np.nan)
+            g[dj <= 16] = gpt
+            seek_goal.append(g)
+            seek_stop.append(np.full(len(J), not follow))
             want[J] = base[J]
             # deadlock detection: no progress along the field for deadlock_steps steps
             improved = dj < self._best[J] - 0.2
@@ -879,6 +898,10 @@ class Simulation:
                        else f"going to {self._goal[J[0]]}" + (f" ({note})" if note else ""))
                 for i in J[(self._side_left[J] <= 0) & (self._yield_left[J] <= 0)]:
                     self._status[i] = msg
+        if seek_J:
+            self._string_pull(np.concatenate(seek_J), np.concatenate(seek_cand, axis=1),
+                              np.concatenate(seek_goal), np.concatenate(seek_stop),
+                              desired, stop_at)
         # -- free walkers: keep the heading, turn away from the safety border ----------------
         Fw = np.nonzero((mode == FREE) & free_here)[0]
         if len(Fw):

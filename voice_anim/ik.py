@@ -25,9 +25,9 @@ _X = np.array([1.0, 0.0, 0.0])
 
 def two_bone_end(root, w_upper, c_quat, theta, len_upper, len_lower):
     """(knee, end) world positions of the chain."""
-    knee = root + rot.qrot(w_upper, _Y * len_upper)
-    w_lower = rot.qmul(rot.qmul(w_upper, c_quat), rot.axis_quat("X", theta))
-    end = knee + rot.qrot(w_lower, _Y * len_lower)
+    knee = root + len_upper * rot.qaxis(w_upper, 1)
+    w_lower = rot.qmul_axis(rot.qmul(w_upper, c_quat), "X", theta)
+    end = knee + len_lower * rot.qaxis(w_lower, 1)
     return knee, end
 
 
@@ -40,23 +40,27 @@ def ccd_two_bone(root, w_upper, c_quat, theta, len_upper, len_lower, goal,
     limits after every step, so the solution respects them (the hinge then does more work)."""
     w_upper = np.array(w_upper, float)
     theta = np.array(theta, float)
-    c_quat = np.broadcast_to(np.asarray(c_quat, float), w_upper.shape)
+    c_quat = np.asarray(c_quat, float)
     lo, hi = limits
+    goal_root = goal - root
     for _ in range(iterations):
-        knee, end = two_bone_end(root, w_upper, c_quat, theta, len_upper, len_lower)
+        # the knee and the hinge frame depend on the upper bone only: once per iteration
+        w_uc = rot.qmul(w_upper, c_quat)
+        knee = root + len_upper * rot.qaxis(w_upper, 1)
+        end = knee + len_lower * rot.qaxis(rot.qmul_axis(w_uc, "X", theta), 1)
         if np.max(np.linalg.norm(end - goal, axis=-1), initial=0.0) < tol:
             break
         # 1) hinge about its axis
-        axis = rot.qrot(rot.qmul(w_upper, c_quat), _X)
+        axis = rot.qaxis(w_uc, 0)
         u = end - knee
         g = goal - knee
         u_p = u - axis * np.sum(u * axis, -1, keepdims=True)
         g_p = g - axis * np.sum(g * axis, -1, keepdims=True)
-        phi = np.arctan2(np.sum(axis * np.cross(u_p, g_p), -1), np.sum(u_p * g_p, -1))
+        phi = np.arctan2(np.sum(axis * rot.cross(u_p, g_p), -1), np.sum(u_p * g_p, -1))
         theta = np.clip(theta + phi, lo, hi)
         # 2) upper bone: shortest arc from the current end direction to the goal direction
-        knee, end = two_bone_end(root, w_upper, c_quat, theta, len_upper, len_lower)
-        q = rot.qbetween(end - root, goal - root)
+        end = knee + len_lower * rot.qaxis(rot.qmul_axis(w_uc, "X", theta), 1)
+        q = rot.qbetween(end - root, goal_root)
         w_upper = rot.qnormalize(rot.qmul(q, w_upper))
         if clamp_upper is not None:
             w_upper = clamp_upper(w_upper)

@@ -416,6 +416,12 @@ class _Solver:
             if p >= 0:
                 self.local_offsets[j] = rot.qrot(rot.qconj(self.rest_q[p]), rig.heads[j] - rig.heads[p])
 
+    def parent_frame(self, j: int, w_parent: np.ndarray | None) -> np.ndarray:
+        """World frame of joint j at zero pose rotation: ``W_parent C_j`` (or its rest frame)."""
+        if w_parent is None:
+            return self.rest_q[j]
+        return rot.qmul(w_parent, self.c[j])
+
     def local_from_world(self, j: int, w_parent: np.ndarray | None, w: np.ndarray) -> np.ndarray:
         if w_parent is None:
             return rot.qmul(rot.qconj(self.rest_q[j]), w)
@@ -430,26 +436,33 @@ class _Solver:
                     limits_3dof: bool = True):
         """-> (euler (N,3) applied order, local quat, world quat) for joint j."""
         joint = self.rig.joints[j]
-        P = self.local_from_world(j, w_parent, w_des)
-        if w_parent is None:
-            v_local = rot.qrot(rot.qconj(self.rest_q[j]), d_des)
-        else:
-            v_local = rot.qrot(rot.qconj(rot.qmul(w_parent, self.c[j])), d_des)
+        pf = self.parent_frame(j, w_parent)
+        pf_inv = rot.qconj(pf)
+        P = rot.qmul(pf_inv, w_des)
+        v_local = rot.qrot(pf_inv, d_des)
         e = _project(P, joint, v_local, limits_3dof)
         q = rot.qfrom_euler(e, joint.rotation_order)
-        return e, q, self.world_from_local(j, w_parent, q)
+        return e, q, rot.qmul(pf, q)
 
     def fk(self, root_pos: np.ndarray, world_q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Heads and tails (F,16,3) from root positions and world bone frames."""
         F = world_q.shape[0]
         J = len(self.rig.names)
-        heads = np.empty((F, J, 3))
-        for j, p in enumerate(self.rig.parents):
+        parents = self.rig.parents
+        child = np.flatnonzero(parents >= 0)
+        # every parent-rotated head offset in one call (joint-major), then the chain sums
+        offs = rot.qrot(world_q[:, parents[child]].transpose(1, 0, 2),
+                        self.local_offsets[child][:, None])  # (C,F,3)
+        heads = np.empty((J, F, 3))
+        k = 0
+        for j, p in enumerate(parents):
             if p < 0:
-                heads[:, j] = root_pos
+                heads[j] = root_pos
             else:
-                heads[:, j] = heads[:, p] + rot.qrot(world_q[:, p], self.local_offsets[j])
-        tails = heads + rot.qrot(world_q, _Y[None, None] * self.rig.lengths[None, :, None])
+                heads[j] = heads[p] + offs[k]
+                k += 1
+        heads = np.ascontiguousarray(heads.transpose(1, 0, 2))
+        tails = heads + rot.qaxis(world_q, 1) * self.rig.lengths[None, :, None]
         return heads, tails
 
 
@@ -638,11 +651,13 @@ def _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads, tails, contac
         wt = world_q[active, kt]
         theta = euler_app[active, ks, rig.joints[ks].rotation_order.index("X")]
         lo, hi = rig.joints[ks].limits.get("X", (0.0, 155.0))
-        p_hip_act = world_q[active, rig.parents[kt]]
+        # the hip frame is fixed during the leg IK: W_hip C_thigh once, for every clamp step
+        pf = solver.parent_frame(kt, world_q[active, rig.parents[kt]])
+        pf_inv = rot.qconj(pf)
 
-        def clamp(w, _j=kt, _p=p_hip_act):
-            e = _project(solver.local_from_world(_j, _p, w), rig.joints[_j], None, True)
-            return solver.world_from_local(_j, _p, rot.qfrom_euler(e, rig.joints[_j].rotation_order))
+        def clamp(w, _j=kt):
+            e = _project(rot.qmul(pf_inv, w), rig.joints[_j], None, True)
+            return rot.qmul(pf, rot.qfrom_euler(e, rig.joints[_j].rotation_order))
 
         w_new, th_new = ik_mod.ccd_two_bone(heads[active, kt], wt, solver.c[ks], theta,
                                             rig.lengths[kt], rig.lengths[ks], goal[active],
@@ -650,21 +665,23 @@ def _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads, tails, contac
                                             clamp_upper=clamp if opts.limits else None)
         foot_world = world_q[active, kf]  # keep the foot's world orientation
         # thigh (3 DOF): exact
-        p_hip = world_q[active, rig.parents[kt]]
-        P = solver.local_from_world(kt, p_hip, w_new)
-        e = _project(P, rig.joints[kt], None, opts.limits)  # 3 DOF: limits only
+        e = _project(rot.qmul(pf_inv, w_new), rig.joints[kt], None, opts.limits)  # 3 DOF: limits only
         euler_app[active, kt] = e
-        local_q[active, kt] = rot.qfrom_euler(e, rig.joints[kt].rotation_order)
-        world_q[active, kt] = solver.world_from_local(kt, p_hip, local_q[active, kt])
+        q_t = rot.qfrom_euler(e, rig.joints[kt].rotation_order)
+        w_t = rot.qmul(pf, q_t)
+        local_q[active, kt] = q_t
+        world_q[active, kt] = w_t
         # shin: hinge only
         es = np.zeros((int(active.sum()), 3))
         es[:, rig.joints[ks].rotation_order.index("X")] = th_new
         euler_app[active, ks] = es
-        local_q[active, ks] = rot.qfrom_euler(es, rig.joints[ks].rotation_order)
-        world_q[active, ks] = solver.world_from_local(ks, world_q[active, kt], local_q[active, ks])
+        q_s = rot.qfrom_euler(es, rig.joints[ks].rotation_order)
+        w_s = solver.world_from_local(ks, w_t, q_s)
+        local_q[active, ks] = q_s
+        world_q[active, ks] = w_s
         # foot: re-solve to the old world frame
-        d = rot.qrot(foot_world, _Y)
-        e, q, wq = solver.solve_joint(kf, world_q[active, ks], foot_world, d)
+        d = rot.qaxis(foot_world, 1)
+        e, q, wq = solver.solve_joint(kf, w_s, foot_world, d)
         euler_app[active, kf], local_q[active, kf], world_q[active, kf] = e, q, wq
     return world_q, euler_app, local_q
 

@@ -151,6 +151,11 @@ class VOICEANIM_AP_preferences(AddonPreferences):
         sub.prop(self, "model_url", text="URL")
         sub.prop(self, "model_sha256", text="SHA-256")
         sub.label(text=f"Default: {download.DEFAULT_MODEL_URL}")
+        from .model_download import models_dir
+        folder = models_dir()
+        installed = [p.name for p in download.installed_models(folder)]
+        box.label(text=f"Models folder: {folder}", icon='FILE_FOLDER')
+        box.label(text="Installed: " + (", ".join(installed) if installed else "none"))
         box.operator("voiceanim.download_model", icon='IMPORT')
 
 

@@ -840,6 +840,7 @@ def test_preferences_draw(blender, addon):
         assert {"engine", "language", "model_dir", "input_device", "confidence_threshold",
                 "mode", "model_url", "model_sha256"} <= set(props)
         assert ("push_to_talk_key" in props) == (mode == 'PUSH_TO_TALK')
+        assert "Installed: " in texts(log)
 
 
 def test_level_meter_is_a_db_scale(blender, addon):

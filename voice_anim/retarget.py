@@ -345,7 +345,7 @@ def _project(P: np.ndarray, joint, v_local: np.ndarray, limits_3dof: bool = True
             bc = _limit(joint, "Z", b_)
             ac = np.where(bc != b_, _best_first_angle(v, "Z", bc), a_)
             ac = _limit(joint, "X", ac)
-            d = rot.qrot(rot.qmul(rot.axis_quat("Z", bc), rot.axis_quat("X", ac)), _Y)
+            d = rot.qaxis(rot.qmul_axis(rot.axis_quat("Z", bc), "X", ac), 1)
             err = np.sum(d * v, -1)
             if best is None:
                 best = (ac, bc, err)
@@ -465,6 +465,21 @@ class _Solver:
         tails = heads + rot.qaxis(world_q, 1) * self.rig.lengths[None, :, None]
         return heads, tails
 
+    def fk_update(self, heads: np.ndarray, tails: np.ndarray, world_q: np.ndarray,
+                  changed) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`fk` after only the world frames of ``changed`` joints (and none of their
+        ancestors) moved: recomputes just those joints' subtrees, element for element as fk."""
+        parents = self.rig.parents
+        dirty = set(int(j) for j in changed)
+        heads, tails = heads.copy(), tails.copy()
+        for j, p in enumerate(parents):
+            if p >= 0 and int(p) in dirty:
+                dirty.add(j)
+                heads[:, j] = heads[:, p] + rot.qrot(world_q[:, p], self.local_offsets[j])
+        for j in sorted(dirty):
+            tails[:, j] = heads[:, j] + rot.qaxis(world_q[:, j], 1) * self.rig.lengths[j]
+        return heads, tails
+
 
 def _bend_weight(a: np.ndarray, b: np.ndarray, full_deg: float = 15.0) -> np.ndarray:
     s = np.linalg.norm(np.cross(a, b), axis=-1)
@@ -504,7 +519,7 @@ def _desired_frames(src: SourceSkeleton, rig: Rig, solver: _Solver) -> np.ndarra
     d_src = src.directions  # (F,16,3)
     w_ref = reference_frames(src, rig)  # (F,16,4)
     # swing the reference onto the exact direction
-    y_ref = rot.qrot(w_ref, _Y)
+    y_ref = rot.qaxis(w_ref, 1)
     w_des = rot.qmul(rot.qbetween(y_ref, d_src), w_ref)
     # twist rules
     h = src.heads
@@ -518,7 +533,7 @@ def _desired_frames(src: SourceSkeleton, rig: Rig, solver: _Solver) -> np.ndarra
     for upper, lower in _HINGE_PARENT.items():
         ku, kl = i[upper], i[lower]
         u, f = d_src[:, ku], d_src[:, kl]
-        x_ref = rot.qrot(w_des[:, ku], _X)
+        x_ref = rot.qaxis(w_des[:, ku], 0)
         hint = _plane_normal(u, f, x_ref)
         if upper.endswith("Thigh"):
             # a straight leg takes its twist from the plane of shin and foot (toe direction)
@@ -573,13 +588,15 @@ def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
             offset = -float(np.percentile(sole[contacts], 20))
         else:
             offset = -float(np.percentile(sole.min(axis=1), 5))
-        root = root + np.array([0.0, offset, 0.0])
-        heads, tails = solver.fk(root, world_q)
+        shift = np.array([0.0, offset, 0.0])
+        root = root + shift
+        heads, tails = heads + shift, tails + shift  # == fk(root + shift): a rigid shift
 
     if opts.ik_legs:
         world_q, euler_app, local_q = _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads,
                                               tails, contacts, m.frame_time, opts)
-        heads, tails = solver.fk(root, world_q)
+        legs = [rig.index(f"{s}_{n}") for s in ("Left", "Right") for n in ("Thigh", "Shin", "Foot")]
+        heads, tails = solver.fk_update(heads, tails, world_q, legs)
     if opts.ground and opts.ik_legs:
         root, heads, tails = _lift_root(solver, rig, root, world_q, heads, tails, m.frame_time)
     if opts.ik_arms:
@@ -620,7 +637,9 @@ def _lift_root(solver, rig, root, world_q, heads, tails, frame_time):
     lift = np.lib.stride_tricks.sliding_window_view(padded, 2 * w + 1).mean(axis=1)
     root = root.copy()
     root[:, 1] += lift
-    heads, tails = solver.fk(root, world_q)
+    heads, tails = heads.copy(), tails.copy()  # == fk(root, world_q): a per-frame vertical shift
+    heads[:, :, 1] += lift[:, None]
+    tails[:, :, 1] += lift[:, None]
     return root, heads, tails
 
 
@@ -717,7 +736,7 @@ def _arm_ik(solver, rig, root, world_q, euler_app, local_q, heads, src, scale):
         euler_app[:, kf] = ef
         local_q[:, kf] = rot.qfrom_euler(ef, order)
         world_q[:, kf] = solver.world_from_local(kf, world_q[:, ku], local_q[:, kf])
-        d = rot.qrot(hand_world, _Y)
+        d = rot.qaxis(hand_world, 1)
         e, q, wq = solver.solve_joint(kh, world_q[:, kf], hand_world, d)
         euler_app[:, kh], local_q[:, kh], world_q[:, kh] = e, q, wq
     return world_q, euler_app, local_q

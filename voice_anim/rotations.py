@@ -258,8 +258,40 @@ def matrix_to_euler(m: np.ndarray, order: str) -> np.ndarray:
     return np.stack([a, b, c], axis=-1)
 
 
+def _qmatrix_entry(w, x, y, z, r: int, c: int) -> np.ndarray:
+    """Entry (r, c) of the rotation matrix of normalised (w, x, y, z), as in :func:`qto_matrix`."""
+    v = (x, y, z)
+    if r == c:
+        a, b = v[(r + 1) % 3], v[(r + 2) % 3]
+        return 1 - 2 * (a * a + b * b)
+    k = 3 - r - c  # the third axis
+    pair = v[r] * v[c] if r < c else v[c] * v[r]
+    # m[r, c] = 2 (v_r v_c -+ w v_k): minus when (r, c) is a cyclic pair (0,1), (1,2), (2,0)
+    return 2 * (pair - w * v[k]) if (c - r) % 3 == 1 else 2 * (pair + w * v[k])
+
+
 def qto_euler(q: np.ndarray, order: str) -> np.ndarray:
-    return matrix_to_euler(qto_matrix(q), order)
+    """Same as ``matrix_to_euler(qto_matrix(q), order)``, computing only the matrix entries
+    the decomposition reads."""
+    q = qnormalize(np.asarray(q, float))
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    i, j, k = (_AXIS[a] for a in order)
+    sign = 1.0 if (j - i) % 3 == 1 else -1.0
+    sb = np.clip(-sign * _qmatrix_entry(w, x, y, z, k, i), -1.0, 1.0)
+    b = np.arcsin(sb)
+    cb = np.sqrt(np.maximum(0.0, 1.0 - sb * sb))
+    gimbal = cb < 1e-7
+    a = np.arctan2(sign * _qmatrix_entry(w, x, y, z, k, j), _qmatrix_entry(w, x, y, z, k, k))
+    c = np.arctan2(sign * _qmatrix_entry(w, x, y, z, j, i), _qmatrix_entry(w, x, y, z, i, i))
+    if np.any(gimbal):
+        a_g = np.arctan2(-sign * _qmatrix_entry(w, x, y, z, j, k), _qmatrix_entry(w, x, y, z, j, j))
+        a = np.where(gimbal, a_g, a)
+        c = np.where(gimbal, 0.0, c)
+    out = np.empty(q.shape[:-1] + (3,))
+    out[..., 0] = a
+    out[..., 1] = b
+    out[..., 2] = c
+    return out
 
 
 def qcontinuous(q: np.ndarray, axis: int = 0) -> np.ndarray:

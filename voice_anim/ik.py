@@ -48,15 +48,15 @@ def ccd_two_bone(root, w_upper, c_quat, theta, len_upper, len_lower, goal,
         w_uc = rot.qmul(w_upper, c_quat)
         knee = root + len_upper * rot.qaxis(w_upper, 1)
         end = knee + len_lower * rot.qaxis(rot.qmul_axis(w_uc, "X", theta), 1)
-        if np.max(np.linalg.norm(end - goal, axis=-1), initial=0.0) < tol:
+        if np.max(rot.vnorm(end - goal), initial=0.0) < tol:
             break
         # 1) hinge about its axis
         axis = rot.qaxis(w_uc, 0)
         u = end - knee
         g = goal - knee
-        u_p = u - axis * np.sum(u * axis, -1, keepdims=True)
-        g_p = g - axis * np.sum(g * axis, -1, keepdims=True)
-        phi = np.arctan2(np.sum(axis * rot.cross(u_p, g_p), -1), np.sum(u_p * g_p, -1))
+        u_p = u - axis * rot.vdot(u, axis, keepdims=True)
+        g_p = g - axis * rot.vdot(g, axis, keepdims=True)
+        phi = np.arctan2(np.sum(axis * rot.cross(u_p, g_p), -1), rot.vdot(u_p, g_p))
         theta = np.clip(theta + phi, lo, hi)
         # 2) upper bone: shortest arc from the current end direction to the goal direction
         end = knee + len_lower * rot.qaxis(rot.qmul_axis(w_uc, "X", theta), 1)

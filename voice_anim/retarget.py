@@ -130,7 +130,7 @@ class SourceSkeleton:
     @property
     def directions(self) -> np.ndarray:
         d = self.tails - self.heads
-        return d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
+        return d / np.maximum(rot.vnorm(d, keepdims=True), 1e-12)
 
 
 def _tail_points(motion, mapping: Mapping, rig: Rig, wq, wp) -> np.ndarray:
@@ -163,7 +163,7 @@ def _tail_points(motion, mapping: Mapping, rig: Rig, wq, wp) -> np.ndarray:
                 off = np.array([0.0, 0.1, 0.0])
             tails[:, j] = wp[:, src] + rot.qrot(wq[:, src], off)
         # guard against zero-length end bones
-        bad = np.linalg.norm(tails[:, j] - wp[:, src], axis=-1) < 1e-9
+        bad = rot.vnorm(tails[:, j] - wp[:, src]) < 1e-9
         if np.any(bad):
             tails[bad, j] = wp[bad, src] + rot.qrot(wq[bad, src], np.array([0.0, 0.1, 0.0]))
     return tails
@@ -183,9 +183,9 @@ def _rest_score(dirs: np.ndarray, rig: Rig, heads: np.ndarray) -> float:
     """Mean angle (deg) between rest bone directions and the rig's, after facing alignment."""
     g = _facing_rotation(heads, rig)
     tgt = rig.tails - rig.heads
-    tgt = tgt / np.linalg.norm(tgt, axis=-1, keepdims=True)
+    tgt = tgt / rot.vnorm(tgt, keepdims=True)
     tgt = rot.qrot(g, tgt)
-    cos = np.clip(np.sum(dirs * tgt, -1), -1, 1)
+    cos = np.clip(rot.vdot(dirs, tgt), -1, 1)
     return float(np.degrees(np.arccos(cos)).mean())
 
 
@@ -201,14 +201,14 @@ def _facing_rotation(heads: np.ndarray, rig: Rig) -> np.ndarray:
 
 def _frame_quat(y_dir: np.ndarray, x_hint: np.ndarray) -> np.ndarray:
     """Quaternion of the frame with Y along ``y_dir`` and X as close as possible to ``x_hint``."""
-    y = y_dir / np.maximum(np.linalg.norm(y_dir, axis=-1, keepdims=True), 1e-12)
-    x = x_hint - y * np.sum(x_hint * y, -1, keepdims=True)
-    nx = np.linalg.norm(x, axis=-1, keepdims=True)
+    y = y_dir / np.maximum(rot.vnorm(y_dir, keepdims=True), 1e-12)
+    x = x_hint - y * rot.vdot(x_hint, y, keepdims=True)
+    nx = rot.vnorm(x, keepdims=True)
     # fall back to any perpendicular when the hint is parallel to y
-    alt = np.cross(y, np.where(np.abs(y[..., :1]) < 0.9, _X, np.array([0.0, 0.0, 1.0])))
+    alt = rot.cross(y, np.where(np.abs(y[..., :1]) < 0.9, _X, np.array([0.0, 0.0, 1.0])))
     x = np.where(nx < 1e-9, alt, x)
-    x = x / np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-12)
-    z = np.cross(x, y)
+    x = x / np.maximum(rot.vnorm(x, keepdims=True), 1e-12)
+    z = rot.cross(x, y)
     return rot.qfrom_matrix(np.stack([x, y, z], axis=-1))
 
 
@@ -230,7 +230,7 @@ def source_skeleton(motion, mapping: Mapping, rig: Rig = RIG, rest: str = "auto"
         scores = {}
         for k, (h, t, _) in cand.items():
             d = t - h
-            d = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
+            d = d / np.maximum(rot.vnorm(d, keepdims=True), 1e-12)
             scores[k] = _rest_score(d, rig, h)
         rest_used = min(scores, key=scores.get)
     else:
@@ -335,7 +335,7 @@ def _project(P: np.ndarray, joint, v_local: np.ndarray, limits_3dof: bool = True
     cost_alt = np.abs(_wrap(alt[:, ~free])).sum(-1)
     e = _wrap(np.where((cost_alt < cost)[:, None], alt, e)) * free
     pos = {a: order.index(a) for a in order}
-    v = v_local / np.maximum(np.linalg.norm(v_local, axis=-1, keepdims=True), 1e-12)
+    v = v_local / np.maximum(rot.vnorm(v_local, keepdims=True), 1e-12)
     if joint.dof == "XZ" and pos["X"] < pos["Z"]:
         a1 = np.arcsin(np.clip(v[:, 2], -1, 1))
         b1 = np.arctan2(-v[:, 0], v[:, 1])
@@ -346,7 +346,7 @@ def _project(P: np.ndarray, joint, v_local: np.ndarray, limits_3dof: bool = True
             ac = np.where(bc != b_, _best_first_angle(v, "Z", bc), a_)
             ac = _limit(joint, "X", ac)
             d = rot.qaxis(rot.qmul_axis(rot.axis_quat("Z", bc), "X", ac), 1)
-            err = np.sum(d * v, -1)
+            err = rot.vdot(d, v)
             if best is None:
                 best = (ac, bc, err)
             else:
@@ -482,22 +482,22 @@ class _Solver:
 
 
 def _bend_weight(a: np.ndarray, b: np.ndarray, full_deg: float = 15.0) -> np.ndarray:
-    s = np.linalg.norm(np.cross(a, b), axis=-1)
+    s = rot.vnorm(rot.cross(a, b))
     return np.clip(s / np.sin(np.radians(full_deg)), 0.0, 1.0)
 
 
 def _plane_normal(a: np.ndarray, b: np.ndarray, fallback: np.ndarray) -> np.ndarray:
     """Unit ``a x b`` (hinge axis of a bend from a towards b), blended into ``fallback`` (made
     perpendicular to a) when a and b are nearly parallel."""
-    n = np.cross(a, b)
-    n_hat = n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
-    fb = fallback - a * np.sum(fallback * a, -1, keepdims=True)
-    fb = fb / np.maximum(np.linalg.norm(fb, axis=-1, keepdims=True), 1e-12)
+    n = rot.cross(a, b)
+    n_hat = n / np.maximum(rot.vnorm(n, keepdims=True), 1e-12)
+    fb = fallback - a * rot.vdot(fallback, a, keepdims=True)
+    fb = fb / np.maximum(rot.vnorm(fb, keepdims=True), 1e-12)
     w = _bend_weight(a, b)[:, None]
     x = w * n_hat + (1 - w) * fb
-    bad = np.linalg.norm(x, axis=-1) < 1e-6
+    bad = rot.vnorm(x) < 1e-6
     x[bad] = fb[bad]
-    return x / np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-12)
+    return x / np.maximum(rot.vnorm(x, keepdims=True), 1e-12)
 
 
 def reference_frames(src: SourceSkeleton, rig: Rig = RIG) -> np.ndarray:
@@ -664,7 +664,7 @@ def _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads, tails, contac
         lift = np.maximum.reduce([np.zeros(F), rig.heads[kf, 1] - goal[:, 1],
                                   rig.tails[kf, 1] - (toe[:, 1] + goal[:, 1] - ankle[:, 1])])
         goal[:, 1] += lift
-        active = np.linalg.norm(goal - ankle, axis=-1) > 1e-6
+        active = rot.vnorm(goal - ankle) > 1e-6
         if not np.any(active):
             continue
         wt = world_q[active, kt]

@@ -22,10 +22,36 @@ __all__ = [
     "qmul", "qconj", "qinv", "qnormalize", "qrot", "qidentity", "qfrom_axis_angle",
     "qbetween", "qto_matrix", "qfrom_matrix", "qfrom_euler", "qto_euler", "matrix_from_euler",
     "matrix_to_euler", "qcontinuous", "unwrap_euler", "qangle", "bvh_channel_order_to_applied",
-    "qslerp", "axis_quat", "qmul_axis", "qaxis",
+    "qslerp", "axis_quat", "qmul_axis", "qaxis", "vdot", "vnorm",
 ]
 
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
+
+
+def vdot(a: np.ndarray, b: np.ndarray, keepdims: bool = False) -> np.ndarray:
+    """``vdot(a, b)`` for short vectors (..., 3 or 4), as explicit component products
+    (the same left-to-right sum, without numpy's slow reduction over a tiny last axis)."""
+    a = np.asarray(a, float)
+    b = np.asarray(b, float)
+    n = max(a.shape[-1], b.shape[-1])
+    if n > 4:
+        return np.sum(a * b, axis=-1, keepdims=keepdims)
+    s = a[..., 0] * b[..., 0]
+    for k in range(1, n):
+        s = s + a[..., k] * b[..., k]
+    return s[..., None] if keepdims else s
+
+
+def vnorm(v: np.ndarray, keepdims: bool = False) -> np.ndarray:
+    """``vnorm(v)`` for short vectors (..., 3 or 4); same values."""
+    v = np.asarray(v, float)
+    if v.shape[-1] > 4:
+        return np.linalg.norm(v, axis=-1, keepdims=keepdims)
+    s = v[..., 0] * v[..., 0]
+    for k in range(1, v.shape[-1]):
+        s = s + v[..., k] * v[..., k]
+    s = np.sqrt(s)
+    return s[..., None] if keepdims else s
 
 
 def qidentity(shape=()) -> np.ndarray:
@@ -35,7 +61,7 @@ def qidentity(shape=()) -> np.ndarray:
 
 
 def qnormalize(q: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(q, axis=-1, keepdims=True)
+    n = vnorm(q, keepdims=True)
     return q / np.where(n < 1e-12, 1.0, n)
 
 
@@ -127,7 +153,7 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def qfrom_axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     axis = np.asarray(axis, float)
-    n = np.linalg.norm(axis, axis=-1, keepdims=True)
+    n = vnorm(axis, keepdims=True)
     axis = axis / np.where(n < 1e-12, 1.0, n)
     half = 0.5 * np.asarray(angle, float)[..., None]
     return np.concatenate([np.cos(half), np.sin(half) * axis], axis=-1)
@@ -147,18 +173,18 @@ def qbetween(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     u = np.asarray(u, float)
     v = np.asarray(v, float)
     u, v = np.broadcast_arrays(u, v)
-    un = u / np.maximum(np.linalg.norm(u, axis=-1, keepdims=True), 1e-12)
-    vn = v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
-    d = np.sum(un * vn, axis=-1, keepdims=True)
-    c = np.cross(un, vn)
+    un = u / np.maximum(vnorm(u, keepdims=True), 1e-12)
+    vn = v / np.maximum(vnorm(v, keepdims=True), 1e-12)
+    d = vdot(un, vn, keepdims=True)
+    c = cross(un, vn)
     q = np.concatenate([1.0 + d, c], axis=-1)
     # Opposite vectors: rotate by pi about any axis perpendicular to u.
     opposite = (1.0 + d[..., 0]) < 1e-9
     if np.any(opposite):
         uo = un[opposite]
         alt = np.where(np.abs(uo[:, :1]) < 0.9, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))
-        perp = np.cross(uo, alt)
-        perp /= np.linalg.norm(perp, axis=-1, keepdims=True)
+        perp = cross(uo, alt)
+        perp /= vnorm(perp, keepdims=True)
         q[opposite] = np.concatenate([np.zeros((len(uo), 1)), perp], axis=-1)
     return qnormalize(q)
 
@@ -299,7 +325,7 @@ def qcontinuous(q: np.ndarray, axis: int = 0) -> np.ndarray:
     q = np.moveaxis(np.array(q, float), axis, 0)
     if len(q) < 2:
         return np.moveaxis(q, 0, axis)
-    dots = np.sum(q[1:] * q[:-1], axis=-1)
+    dots = vdot(q[1:], q[:-1])
     flips = np.cumsum(dots < 0, axis=0) % 2
     sign = np.concatenate([np.ones((1,) + flips.shape[1:]), 1.0 - 2.0 * flips], axis=0)
     return np.moveaxis(q * sign[..., None], 0, axis)
@@ -335,7 +361,7 @@ def unwrap_euler(e: np.ndarray, order: str = "XYZ", axis: int = 0, *, alternativ
 def qslerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Normalised linear blend (nlerp) of quaternions; good enough for the small blends we do."""
     t = np.asarray(t, float)[..., None]
-    b = np.where(np.sum(a * b, axis=-1, keepdims=True) < 0, -b, b)
+    b = np.where(vdot(a, b, keepdims=True) < 0, -b, b)
     return qnormalize((1.0 - t) * a + t * b)
 
 

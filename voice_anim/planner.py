@@ -477,15 +477,91 @@ class DistanceField:
             self._goal_mask[self._goals[:, 1] + 1, self._goals[:, 0] + 1] = True
         self._goal_cells = {(int(y) + 1, int(x) + 1) for x, y in self._goals}
         self._goals_dirty = False
-        self._d[:] = np.inf
-        self._d[self._goal_mask & self._free] = 0.0
         st = self.stats
         st.touched = st.invalidated = st.changed = st.sweeps = st.expansions = 0
-        self._relax_window([0, H + 2, 0, W + 2], None)
+        if not self._seed_open_field():
+            self._d[:] = np.inf
+            self._d[self._goal_mask & self._free] = 0.0
+            self._relax_window([0, H + 2, 0, W + 2], None)
         st.full = True
         st.full_recomputes += 1
         st.total_touched += st.touched
         st.changed = int(np.isfinite(self._d).sum())
+
+    def _seed_open_field(self) -> bool:
+        """Full recompute shortcut for a grid without extra costs: start from the closed-form octile distance of the empty grid, keep every
+        cell whose straight-then-diagonal chain to its goal is intact in the real grid (those
+        values are exact: realizable, and a lower bound), and sweep only the rest, whose
+        lines start dirty. Returns False when the shortcut does not apply."""
+        free = self._free
+        goals = [c for c in self._goal_cells if free[c]]
+        # (height limits only remove edges, so the empty grid's distance stays a lower
+        # bound; extra costs would make the kept chains dearer than it, hence the test)
+        if not self.diagonal or not goals or len(goals) > 16 or self._e.any():
+            return False
+        Hp, Wp = free.shape
+        ys = np.arange(Hp)[:, None]
+        xs = np.arange(Wp)[None, :]
+        best = np.full((Hp, Wp), np.inf)
+        gy = np.zeros((Hp, Wp), dtype=np.int64)
+        gx = np.zeros((Hp, Wp), dtype=np.int64)
+        for cy, cx in goals:
+            dist = octile(xs - cx, ys - cy)
+            closer = dist < best
+            best = np.where(closer, dist, best)
+            gy = np.where(closer, cy, gy)
+            gx = np.where(closer, cx, gx)
+        # the canonical chain: one step towards the nearest goal (diagonal while both
+        # offsets are nonzero), an optimal step of the empty grid
+        sx = np.sign(gx - xs).astype(np.int64)
+        sy = np.sign(gy - ys).astype(np.int64)
+        code = np.full((3, 3), -1, dtype=np.int8)
+        for k, (dx, dy) in enumerate(DIRECTIONS):
+            code[dy + 1, dx + 1] = k
+        par = code[sy + 1, sx + 1]  # -1 at goals
+        # its first edge must exist in the real grid (free cells, no corner cut, terrain ok)
+        ok = free & (par >= 0)
+        for k, (dx, dy) in enumerate(DIRECTIONS):
+            o, at_nb = _DIR_EDGE[k]
+            sel = ok & (par == k)
+            if not sel.any():
+                continue
+            py, px = np.nonzero(sel)
+            c = self._cost[o][py + dy, px + dx] if at_nb else self._cost[o][py, px]
+            bad = ~np.isfinite(c)
+            ok[py[bad], px[bad]] = False
+        is_goal = np.zeros((Hp, Wp), dtype=bool)
+        for c in goals:
+            is_goal[c] = True
+        # a cell is exact if its whole chain is intact: pointer jumping over the chains
+        N = Hp * Wp
+        flat = np.arange(N)
+        dtab = np.array(DIRECTIONS + ((0, 0),), dtype=np.int64)
+        step = dtab[par.ravel().astype(np.int64)]
+        nxt = flat + step[:, 1] * Wp + step[:, 0]
+        good = (ok | is_goal).ravel()
+        nxt[is_goal.ravel()] = flat[is_goal.ravel()]
+        nxt[~good] = flat[~good]
+        for _ in range(64):
+            good &= good[nxt]
+            jump = nxt[nxt]
+            if np.array_equal(jump, nxt):
+                break
+            nxt = jump
+        good = good.reshape(Hp, Wp) & free
+        d = self._d
+        d[:] = np.where(good, best, np.inf)
+        bad = free & ~good
+        self._parent[:] = np.where(good, par, -1)
+        if bad.any():
+            by, bx = np.nonzero(bad)
+            win = [max(int(by.min()) - 2, 0), min(int(by.max()) + 3, Hp),
+                   max(int(bx.min()) - 2, 0), min(int(bx.max()) + 3, Wp)]
+            y0, y1, x0, x1 = win
+            self._sweep_to_fixpoint(y0, y1, x0, x1, dirty=bad[y0:y1, x0:x1])
+            self.stats.touched += (y1 - y0) * (x1 - x0)
+            self._parents(max(y0 - 1, 0), min(y1 + 1, Hp), max(x0 - 1, 0), min(x1 + 1, Wp))
+        return True
 
     def _edge_costs(self, y0: int, y1: int, x0: int, x1: int) -> None:
         """Recompute the stored edge costs of cells [y0:y1, x0:x1] (padded coordinates)."""
@@ -660,7 +736,7 @@ class DistanceField:
             before = grown
             win[:] = new
 
-    def _sweep_to_fixpoint(self, y0: int, y1: int, x0: int, x1: int) -> None:
+    def _sweep_to_fixpoint(self, y0: int, y1: int, x0: int, x1: int, dirty=None) -> None:
         """Segmented line sweeps over the window until nothing improves. A line is swept
         again in an orientation only if one of its cells changed since its last sweep there
         (a sweep leaves its own lines at their fixed point)."""
@@ -688,9 +764,11 @@ class DistanceField:
             C = cw[src]
             C[(L[:-1] == pad) | (L[1:] == pad)] = np.inf
             lines.append(_LineCosts(C))
-        dirty = [np.ones(pad + 1, dtype=bool) for _ in orients]
-        for d_ in dirty:
-            d_[pad] = False
+        start = np.ones(pad + 1, dtype=bool)
+        if dirty is not None:  # only these cells can still improve
+            start[:pad] = dirty.ravel()
+        start[pad] = False
+        dirty = [start.copy() for _ in orients]
         for _ in range(10 * (h + w) + 10):
             st.sweeps += 1
             any_dirty = False

@@ -119,8 +119,12 @@ class Motion:
     # ----------------------------------------------------------------- local values
     def local_rotations(self) -> np.ndarray:
         """(F, J, 4) quaternions (w, x, y, z) of each joint's channels, per-joint order."""
+        return np.ascontiguousarray(self._local_rotations_jm().transpose(1, 0, 2))
+
+    def _local_rotations_jm(self) -> np.ndarray:
+        """:meth:`local_rotations` joint-major, (J, F, 4)."""
         F, J = self.n_frames, len(self.joints)
-        out = rot.qidentity((F, J))
+        out = rot.qidentity((J, F))
         starts = self._channel_starts()
         # group joints with the same rotation channel layout: one vectorized pass per group
         groups: dict[tuple, list[tuple[int, list[int]]]] = {}
@@ -129,14 +133,15 @@ class Motion:
             axes = tuple(c[0] for c in joint.channels if c.endswith("rotation"))
             if cols:
                 groups.setdefault(axes, []).append((ji, cols))
+        data_t = self.channel_data.T
         for axes, members in groups.items():
             idx = np.array([m[0] for m in members])
             cols = np.array([m[1] for m in members])  # (G, n)
-            ang = np.radians(self.channel_data[:, cols])  # (F, G, n)
-            q = rot.axis_quat(axes[0], ang[..., 0])
+            ang = np.radians(data_t[cols])  # (G, n, F)
+            q = rot.axis_quat(axes[0], ang[:, 0])
             for k in range(1, len(axes)):  # channel list is outermost first: R = R1 R2 R3
-                q = rot.qmul_axis(q, axes[k], ang[..., k])
-            out[:, idx] = q
+                q = rot.qmul_axis(q, axes[k], ang[:, k])
+            out[idx] = q
         return out
 
     def local_positions(self) -> np.ndarray:
@@ -154,18 +159,25 @@ class Motion:
     # ----------------------------------------------------------------- world values
     def world_transforms(self) -> tuple[np.ndarray, np.ndarray]:
         """(world_rotations (F,J,4), world_positions (F,J,3)) by forward kinematics."""
-        # joint-major (J, F, .) copies: every per-joint step then reads contiguous memory
-        lq = np.ascontiguousarray(self.local_rotations().transpose(1, 0, 2))
+        # joint-major (J, F, .) arrays, and one step per depth level of the hierarchy (all the
+        # joints of a level at once): the same products per element as joint by joint
+        lq = self._local_rotations_jm()
         lp = np.ascontiguousarray(self.local_positions().transpose(1, 0, 2))
+        parents = self.parents
         wq = np.empty_like(lq)
         wp = np.empty_like(lp)
-        for i, p in enumerate(self.parents):  # parents come first in file order
-            if p < 0:
-                wq[i] = lq[i]
-                wp[i] = lp[i]
-            else:
-                wq[i] = rot.qmul(wq[p], lq[i])
-                wp[i] = wp[p] + rot.qrot(wq[p], lp[i])
+        depth = np.zeros(len(parents), dtype=np.int64)
+        for i, p in enumerate(parents):  # parents come first in file order
+            depth[i] = 0 if p < 0 else depth[p] + 1
+        roots = np.flatnonzero(parents < 0)
+        wq[roots] = lq[roots]
+        wp[roots] = lp[roots]
+        for level in range(1, int(depth.max(initial=0)) + 1):
+            idx = np.flatnonzero(depth == level)
+            par = parents[idx]
+            wq_p = wq[par]
+            wq[idx] = rot.qmul(wq_p, lq[idx])
+            wp[idx] = wp[par] + rot.qrot(wq_p, lp[idx])
         return (np.ascontiguousarray(wq.transpose(1, 0, 2)),
                 np.ascontiguousarray(wp.transpose(1, 0, 2)))
 

@@ -552,7 +552,6 @@ class DistanceField:
         d = self._d
         d[:] = np.where(good, best, np.inf)
         bad = free & ~good
-        self._parent[:] = np.where(good, par, -1)
         if bad.any():
             by, bx = np.nonzero(bad)
             win = [max(int(by.min()) - 2, 0), min(int(by.max()) + 3, Hp),
@@ -560,7 +559,9 @@ class DistanceField:
             y0, y1, x0, x1 = win
             self._sweep_to_fixpoint(y0, y1, x0, x1, dirty=bad[y0:y1, x0:x1])
             self.stats.touched += (y1 - y0) * (x1 - x0)
-            self._parents(max(y0 - 1, 0), min(y1 + 1, Hp), max(x0 - 1, 0), min(x1 + 1, Wp))
+        # the same parent choice (straight steps first) as every other update, so raise waves
+        # see the same tree whichever way the field was built
+        self._parents(0, Hp, 0, Wp)
         return True
 
     def _edge_costs(self, y0: int, y1: int, x0: int, x1: int) -> None:

@@ -1,12 +1,18 @@
 """Speed of retargeting, ours vs Blender's own route, measured side by side in one run.
 
-Routes, on the largest CMU file of the corpus (``cmu/02_10.bvh``, 2646 frames, 1.9 MB):
+Routes, on a CMU clip of about 5,000 frames (the goal's size). The corpus has no CMU file that
+long, so by default the bench writes a temporary BVH of ``--frames`` (5000) frames from the
+largest CMU file (``cmu/02_10.bvh``, 2646 frames, 1.9 MB): its hierarchy and its own frame lines,
+played forwards then backwards (ping-pong, so the motion has no jump), 3.7 MB. Both routes read
+that same file. ``--frames 0`` uses the file as it is.
 
 (a) **Blender's route** (the baseline): ``bpy.ops.import_anim.bvh``, then Copy Rotation
     constraints (world space) from every mapped source bone onto the 16-bone Voice Anim rig plus
     Copy Location on the Hip, then ``bpy.ops.nla.bake(visual_keying=True)`` over all frames.
 (b1) **ours, headless**: parse + retarget + foot contacts + leg IK + write a 16-joint BVH
-    (``voice_anim`` core only, no bpy involved).
+    (``voice_anim`` core only, no bpy involved), what a user runs to get a retargeted file
+    (``RetargetOptions(compute_metrics=False)``).
+(b1') the same with the fidelity metrics computed too (what the CLI does for its report).
 (b2) **ours, into Blender**: parse + retarget + IK + bulk-write one Action (51 F-curves) on the
     same rig, plus its NLA track (``operators/retarget.py: add_clip``).
 (c) **key writing alone**, the same retargeted clip written into an Action: bulk
@@ -52,6 +58,20 @@ def largest_cmu(folder: Path) -> Path:
     if not files:
         raise SystemExit(f"no CMU BVH files in {folder}")
     return files[-1]
+
+
+def looped_clip(src: Path, frames: int, out: Path) -> Path:
+    """Write ``out``: ``src``'s HIERARCHY and header with ``frames`` of its own frame lines,
+    played forwards then backwards (ping-pong) as often as needed. Lines are copied verbatim."""
+    lines = src.read_text().splitlines()
+    k = next(i for i, ln in enumerate(lines) if ln.strip().upper().startswith("FRAME TIME"))
+    head, rows = lines[:k + 1], [ln for ln in lines[k + 1:] if ln.strip()]
+    order = list(range(len(rows))) + list(range(len(rows) - 2, 0, -1))
+    picked = [rows[order[i % len(order)]] for i in range(frames)]
+    fi = next(i for i, ln in enumerate(head) if ln.strip().upper().startswith("FRAMES"))
+    head[fi] = f"Frames: {frames}"
+    out.write_text("\n".join(head + picked) + "\n")
+    return out
 
 
 def best_of(n: int, fn, setup=None):
@@ -103,10 +123,10 @@ def blender_route(bpy, addon, path: Path, mapping, limits: bool = False) -> tupl
     return seconds, hi - lo + 1
 
 
-def ours_bvh(path: Path, out: Path):
+def ours_bvh(path: Path, out: Path, metrics: bool = False):
     from voice_anim_addon.voice_anim import bvh, retarget
     motion = bvh.read_bvh(path)
-    res = retarget.retarget(motion, options=retarget.RetargetOptions(compute_metrics=False))
+    res = retarget.retarget(motion, options=retarget.RetargetOptions(compute_metrics=metrics))
     bvh.write_bvh(out, retarget.result_to_motion(res))
     return res
 
@@ -153,12 +173,25 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="short clip, one repeat (smoke run)")
     ap.add_argument("--file", type=Path, default=None, help="BVH file (default: largest CMU file)")
     ap.add_argument("--repeat", type=int, default=None, help="repeats per timing (best of)")
+    ap.add_argument("--frames", type=int, default=None,
+                    help="loop the clip (ping-pong) to this many frames in a temporary file "
+                         "(default 5000, --quick and --file: 0 = the file as it is)")
     args = ap.parse_args(argv)
     repeat = args.repeat or (1 if args.quick else 5)
     path = args.file or (MOCAP / "cmu" / "09_03.bvh" if args.quick else largest_cmu(MOCAP / "cmu"))
     if not path.is_file():
         print(f"bench_retarget_speed: {path} not found (the shared mocap corpus)", file=sys.stderr)
         return 2
+    n_frames = args.frames if args.frames is not None else (0 if (args.quick or args.file) else 5000)
+    with tempfile.TemporaryDirectory() as clip_dir:
+        label = path.relative_to(MOCAP) if MOCAP in path.parents else path
+        if n_frames > 0:
+            path = looped_clip(path, n_frames, Path(clip_dir) / f"{path.stem}_x{n_frames}.bvh")
+            label = f"{label} looped (ping-pong) to {n_frames} frames"
+        return run(args, repeat, path, label)
+
+
+def run(args, repeat: int, path: Path, label) -> int:
 
     import bpy
     addon = load_addon()
@@ -166,13 +199,13 @@ def main(argv=None) -> int:
 
     motion = bvh.read_bvh(path)
     mp = mapping_mod.resolve_mapping(bvh.normalize(motion), "auto")
-    print(f"file: {path.relative_to(MOCAP) if MOCAP in path.parents else path}  "
+    print(f"file: {label}  "
           f"{motion.n_frames} frames, {len(motion.joints)} joints, {path.stat().st_size / 1e6:.2f} MB; "
           f"best of {repeat}; bpy {bpy.app.version_string}")
 
     # The routes run interleaved (a, a', b1, b2, a, a', ...) so a load spike on the shared
     # machine hits every route alike; each keeps its best run.
-    t_blender = t_limits = t_b1 = t_b2 = float("inf")
+    t_blender = t_limits = t_b1 = t_b1m = t_b2 = float("inf")
     frames, res = 0, None
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "out.bvh"
@@ -182,6 +215,7 @@ def main(argv=None) -> int:
             t_limits = min(t_limits, blender_route(bpy, addon, path, mp, limits=True)[0])
             s, res = best_of(1, lambda: ours_bvh(path, out))
             t_b1 = min(t_b1, s)
+            t_b1m = min(t_b1m, best_of(1, lambda: ours_bvh(path, out, metrics=True))[0])
             reset_scene(bpy)
             rig = make_rig(bpy, addon)
             s, _ = best_of(1, lambda: ours_action(bpy, path, rig))
@@ -189,6 +223,7 @@ def main(argv=None) -> int:
     rows = [("(a) Blender: import_anim.bvh + Copy Rot/Loc + nla.bake visual", t_blender, None),
             ("(a') same onto our character (with its Limit Rotation constraints)", t_limits, "info"),
             ("(b1) ours: parse + retarget + IK + write BVH (core)", t_b1, t_blender),
+            ("(b1') same + fidelity metrics (as the CLI, for its report)", t_b1m, t_blender),
             ("(b2) ours: parse + retarget + IK + bulk keys into an Action", t_b2, t_blender)]
 
     # (c) key writing only, same clip
@@ -220,6 +255,7 @@ def main(argv=None) -> int:
     opts = retarget.RetargetOptions(compute_metrics=False)
     t_parse, parsed = best_of(repeat, lambda: bvh_mod.read_bvh(path))
     t_ret, res2 = best_of(repeat, lambda: retarget.retarget(parsed, options=opts))
+    t_ret_m, _ = best_of(repeat, lambda: retarget.retarget(parsed))
     with tempfile.TemporaryDirectory() as tmp:
         t_write, _ = best_of(repeat, lambda: bvh_mod.write_bvh(Path(tmp) / "o.bvh",
                                                                retarget.result_to_motion(res2)))
@@ -230,13 +266,15 @@ def main(argv=None) -> int:
     print("-" * 96)
     for label, sec in (("read_bvh (parse)", t_parse),
                        ("retarget (rest alignment, DOF, contacts, leg IK; no metrics)", t_ret),
+                       ("retarget with the fidelity metrics", t_ret_m),
                        ("result_to_motion + write_bvh", t_write),
                        ("add_clip (bulk keys into a new Action + NLA track)", t_clip)):
         print(f"{label:66s} {sec:9.3f} {1000 * sec / frames:9.3f}")
     print()
     goal = lambda r: "met" if r >= 10 else "NOT met"  # noqa: E731
     print(f"goal parse+retarget+IK+BVH >= 10x Blender's route: {t_blender / t_b1:.1f}x -> {goal(t_blender / t_b1)}")
-    print(f"     (into a Blender Action: {t_blender / t_b2:.1f}x -> {goal(t_blender / t_b2)})")
+    print(f"     (with the metrics, as the CLI: {t_blender / t_b1m:.1f}x; "
+          f"into a Blender Action: {t_blender / t_b2:.1f}x -> {goal(t_blender / t_b2)})")
     print(f"goal bulk keys >= 10x keyframe_insert loop:        {t_loop / t_bulk:.1f}x -> {goal(t_loop / t_bulk)}")
     if path.stat().st_size < 1_000_000:
         print("note: the speed goal is defined on a CMU file over 1 MB; this clip is smaller "

@@ -60,6 +60,9 @@ def test_three_characters_share_one_field_and_arrive_around_obstacles():
     sim.apply({"action": "go_to", "target": "target"})
     sim.step(DT)
     assert sim.field_count == 1  # one goal -> one field, whatever the number of characters
+    path = sim.path_of(2)  # the grid path (for the overlay), around the wall to the target
+    assert len(path) > 10 and np.allclose(path[-1], (6.0, 0.0))
+    assert np.abs(path[:, 1]).max() > 4.5  # it goes around the 9 m wall
     run(sim, 500, [wall])
     states = sim.states()
     assert all(s.status.startswith("arrived") for s in states), [s.status for s in states]

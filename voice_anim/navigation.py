@@ -303,7 +303,24 @@ class Simulation:
         return len(self._fields)
 
     def fields(self) -> dict[tuple, DistanceField]:
+        """The live distance fields by goal key (``('target', name)``, ``('follow', index)``,
+        ``('point', (x, y))``), e.g. for the viewport overlay or to read ``field.stats``."""
         return dict(self._fields)
+
+    def path_of(self, number: int) -> np.ndarray:
+        """The grid path (before smoothing) character ``number`` (1-based) is following, as an
+        (k, 2) array of world x, y points from its cell to its goal; empty when it has none."""
+        if not 1 <= number <= len(self._names):
+            raise PlannerError(f"path_of({number}): there are {len(self._names)} characters")
+        i = number - 1
+        f = self._fields.get(self._active_key[i]) if self._mode[i] == GOAL else None
+        if f is None:
+            return np.zeros((0, 2))
+        cell = self.plan.world_to_cell(self._pos[i])
+        cell = (min(max(cell[0], 0), self.plan.width - 1),
+                min(max(cell[1], 0), self.plan.height - 1))
+        cells = np.array(f.path(cell), dtype=np.float64).reshape(-1, 2)
+        return np.asarray(self.plan.origin) + cells * self.plan.cell_size
 
     def states(self) -> list[CharacterState]:
         """Current states without stepping (fresh objects; positions do not alias the sim)."""

@@ -564,13 +564,19 @@ def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
 
     w_des = _desired_frames(src, rig, solver)
     d_src = src.directions
-    euler_app = np.zeros((F, J, 3))
-    local_q = np.empty((F, J, 4))
-    world_q = np.empty((F, J, 4))
+    # the top-down solve on joint-major (J, F, .) arrays: each joint's frames are contiguous
+    w_des_jm = np.ascontiguousarray(w_des.transpose(1, 0, 2))
+    d_src_jm = np.ascontiguousarray(d_src.transpose(1, 0, 2))
+    euler_jm = np.zeros((J, F, 3))
+    local_jm = np.empty((J, F, 4))
+    world_jm = np.empty((J, F, 4))
     for j, p in enumerate(rig.parents):
-        e, q, w = solver.solve_joint(j, None if p < 0 else world_q[:, p], w_des[:, j], d_src[:, j],
+        e, q, w = solver.solve_joint(j, None if p < 0 else world_jm[p], w_des_jm[j], d_src_jm[j],
                                      opts.limits)
-        euler_app[:, j], local_q[:, j], world_q[:, j] = e, q, w
+        euler_jm[j], local_jm[j], world_jm[j] = e, q, w
+    euler_app = np.ascontiguousarray(euler_jm.transpose(1, 0, 2))
+    local_q = np.ascontiguousarray(local_jm.transpose(1, 0, 2))
+    world_q = np.ascontiguousarray(world_jm.transpose(1, 0, 2))
 
     # root translation, scaled; ground alignment after contacts are known
     hip_src = src.heads[:, rig.index("Hip")]

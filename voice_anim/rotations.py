@@ -28,11 +28,21 @@ __all__ = [
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
 
 
+def _dense(a) -> np.ndarray:
+    """``a`` as a float array whose elements are contiguous: a strided view (e.g. one joint of an
+    (F, J, 4) array) is copied once, since the component-wise formulas below read every component
+    several times and strided reads cost far more than one copy. Broadcast views stay views."""
+    a = np.asarray(a, float)
+    if a.flags.c_contiguous or 0 in a.strides:
+        return a
+    return np.ascontiguousarray(a)
+
+
 def vdot(a: np.ndarray, b: np.ndarray, keepdims: bool = False) -> np.ndarray:
     """``vdot(a, b)`` for short vectors (..., 3 or 4), as explicit component products
     (the same left-to-right sum, without numpy's slow reduction over a tiny last axis)."""
-    a = np.asarray(a, float)
-    b = np.asarray(b, float)
+    a = _dense(a)
+    b = _dense(b)
     n = max(a.shape[-1], b.shape[-1])
     if n > 4:
         return np.sum(a * b, axis=-1, keepdims=keepdims)
@@ -44,7 +54,7 @@ def vdot(a: np.ndarray, b: np.ndarray, keepdims: bool = False) -> np.ndarray:
 
 def vnorm(v: np.ndarray, keepdims: bool = False) -> np.ndarray:
     """``vnorm(v)`` for short vectors (..., 3 or 4); same values."""
-    v = np.asarray(v, float)
+    v = _dense(v)
     if v.shape[-1] > 4:
         return np.linalg.norm(v, axis=-1, keepdims=keepdims)
     s = v[..., 0] * v[..., 0]
@@ -61,6 +71,7 @@ def qidentity(shape=()) -> np.ndarray:
 
 
 def qnormalize(q: np.ndarray) -> np.ndarray:
+    q = _dense(q)
     n = vnorm(q, keepdims=True)
     return q / np.where(n < 1e-12, 1.0, n)
 
@@ -74,8 +85,8 @@ qinv = qconj  # unit quaternions only
 
 def qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product ``a * b`` (apply ``b`` first, then ``a``)."""
-    a = np.asarray(a, float)
-    b = np.asarray(b, float)
+    a = _dense(a)
+    b = _dense(b)
     out = np.empty(np.broadcast_shapes(a.shape, b.shape))
     aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
     bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
@@ -89,7 +100,7 @@ def qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def qmul_axis(q: np.ndarray, axis: str, angle: np.ndarray, *, left: bool = False) -> np.ndarray:
     """``q * axis_quat(axis, angle)`` (or ``axis_quat(axis, angle) * q`` with ``left``) without
     building the sparse axis quaternion: 8 products instead of 16."""
-    q = np.asarray(q, float)
+    q = _dense(q)
     half = 0.5 * np.asarray(angle, float)
     c, s = np.cos(half), np.sin(half)
     out = np.empty(np.broadcast_shapes(q.shape, c.shape + (4,)))
@@ -112,7 +123,7 @@ def qmul_axis(q: np.ndarray, axis: str, angle: np.ndarray, *, left: bool = False
 
 def qaxis(q: np.ndarray, k: int) -> np.ndarray:
     """``qrot(q, e_k)``: the k-th basis axis rotated by unit ``q`` (a rotation-matrix column)."""
-    q = np.asarray(q, float)
+    q = _dense(q)
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     out = np.empty(q.shape[:-1] + (3,))
     if k == 0:
@@ -132,8 +143,8 @@ def qaxis(q: np.ndarray, k: int) -> np.ndarray:
 
 def qrot(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rotate vectors ``v`` (..., 3) by unit quaternions ``q`` (..., 4)."""
-    q = np.asarray(q, float)
-    v = np.asarray(v, float)
+    q = _dense(q)
+    v = _dense(v)
     w = q[..., :1]
     u = q[..., 1:]
     t = 2.0 * cross(u, v)
@@ -142,6 +153,7 @@ def qrot(q: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``np.cross`` for (..., 3) arrays without its generic overhead."""
+    a, b = _dense(a), _dense(b)
     out = np.empty(np.broadcast_shapes(np.shape(a), np.shape(b)))
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]

@@ -56,7 +56,7 @@ def ccd_two_bone(root, w_upper, c_quat, theta, len_upper, len_lower, goal,
         g = goal - knee
         u_p = u - axis * rot.vdot(u, axis, keepdims=True)
         g_p = g - axis * rot.vdot(g, axis, keepdims=True)
-        phi = np.arctan2(np.sum(axis * rot.cross(u_p, g_p), -1), rot.vdot(u_p, g_p))
+        phi = np.arctan2(rot.vdot(axis, rot.cross(u_p, g_p)), rot.vdot(u_p, g_p))
         theta = np.clip(theta + phi, lo, hi)
         # 2) upper bone: shortest arc from the current end direction to the goal direction
         end = knee + len_lower * rot.qaxis(rot.qmul_axis(w_uc, "X", theta), 1)

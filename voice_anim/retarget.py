@@ -324,15 +324,15 @@ def _project(P: np.ndarray, joint, v_local: np.ndarray, limits_3dof: bool = True
         # with the smaller sum of |angles|, and clamps: do the same so the pose Blender shows is
         # the pose computed here
         alt = _wrap(np.stack([e[:, 0] + np.pi, np.pi - e[:, 1], e[:, 2] + np.pi], axis=-1))
-        e = np.where((np.abs(alt).sum(-1) < np.abs(e).sum(-1))[:, None], alt, e)
+        e = np.where((rot.rowsum(np.abs(alt)) < rot.rowsum(np.abs(e)))[:, None], alt, e)
         for k, a in enumerate(order):
             if a in joint.limits:
                 e[:, k] = _limit(joint, a, e[:, k])
         return e
     # of the two equivalent Euler triples keep the one whose locked axes are nearest zero
     alt = np.stack([e[:, 0] + np.pi, np.pi - e[:, 1], e[:, 2] + np.pi], axis=-1)
-    cost = np.abs(_wrap(e[:, ~free])).sum(-1)
-    cost_alt = np.abs(_wrap(alt[:, ~free])).sum(-1)
+    cost = rot.rowsum(np.abs(_wrap(e[:, ~free])))
+    cost_alt = rot.rowsum(np.abs(_wrap(alt[:, ~free])))
     e = _wrap(np.where((cost_alt < cost)[:, None], alt, e)) * free
     pos = {a: order.index(a) for a in order}
     v = v_local / np.maximum(rot.vnorm(v_local, keepdims=True), 1e-12)
@@ -754,8 +754,14 @@ def result_to_motion(result: RetargetResult, rig: Rig = RIG, *, rotation_channel
 
     A BVH local rotation is expressed in world-aligned rest axes, so each joint's BVH rotation
     is the pose rotation conjugated by its rest frame: ``L = R_rest P R_rest^-1``."""
-    rest_q = rot.qfrom_matrix(rig.rest_frames)
-    lq = rot.qmul(rot.qmul(rest_q[None], result.local_quaternions), rot.qconj(rest_q)[None])
+    # conjugation by a unit quaternion keeps w and rotates the vector part: (P_w, R_rest P_v)
+    m = rot.qto_matrix(rot.qfrom_matrix(rig.rest_frames))  # (16,3,3)
+    pq = np.asarray(result.local_quaternions, float)
+    lq = np.empty_like(pq)
+    lq[..., 0] = pq[..., 0]
+    px, py, pz = pq[..., 1], pq[..., 2], pq[..., 3]
+    for a in range(3):
+        lq[..., 1 + a] = m[:, a, 0] * px + m[:, a, 1] * py + m[:, a, 2] * pz
     end_sites = []
     has_child = set(int(p) for p in rig.parents if p >= 0)
     for j in range(len(rig.names)):

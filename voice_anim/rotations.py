@@ -22,7 +22,7 @@ __all__ = [
     "qmul", "qconj", "qinv", "qnormalize", "qrot", "qidentity", "qfrom_axis_angle",
     "qbetween", "qto_matrix", "qfrom_matrix", "qfrom_euler", "qto_euler", "matrix_from_euler",
     "matrix_to_euler", "qcontinuous", "unwrap_euler", "qangle", "bvh_channel_order_to_applied",
-    "qslerp", "axis_quat", "qmul_axis", "qaxis", "vdot", "vnorm",
+    "qslerp", "axis_quat", "qmul_axis", "qaxis", "vdot", "vnorm", "rowsum",
 ]
 
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
@@ -50,6 +50,18 @@ def vdot(a: np.ndarray, b: np.ndarray, keepdims: bool = False) -> np.ndarray:
     for k in range(1, n):
         s = s + a[..., k] * b[..., k]
     return s[..., None] if keepdims else s
+
+
+def rowsum(x: np.ndarray) -> np.ndarray:
+    """``x.sum(-1)`` for a short last axis (<= 4), as the same left-to-right additions."""
+    x = np.asarray(x)
+    n = x.shape[-1]
+    if n > 4 or n == 0:
+        return x.sum(-1)
+    s = x[..., 0]
+    for k in range(1, n):
+        s = s + x[..., k]
+    return s if n > 1 else s.copy()
 
 
 def vnorm(v: np.ndarray, keepdims: bool = False) -> np.ndarray:
@@ -360,8 +372,8 @@ def unwrap_euler(e: np.ndarray, order: str = "XYZ", axis: int = 0, *, alternativ
 
     if alternatives:
         alt = np.stack([e[..., 0] + np.pi, np.pi - e[..., 1], e[..., 2] + np.pi], axis=-1)
-        d_same = np.abs(wrap(e[1:] - e[:-1])).sum(-1)
-        d_flip = np.abs(wrap(alt[1:] - e[:-1])).sum(-1)
+        d_same = rowsum(np.abs(wrap(e[1:] - e[:-1])))
+        d_flip = rowsum(np.abs(wrap(alt[1:] - e[:-1])))
         flipped = d_flip + 1e-6 < d_same
         state = np.concatenate([np.zeros((1,) + flipped.shape[1:], bool),
                                 np.cumsum(flipped, axis=0) % 2 == 1], axis=0)

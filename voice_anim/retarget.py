@@ -126,11 +126,20 @@ class SourceSkeleton:
     rest_used: str
     body_height: float
     leg_length: float  # mean thigh + shin length, metres
+    # reference_frames() of this skeleton, kept by the first call (per rig): the solve and the
+    # metrics both need it
+    _ref_cache: tuple | None = field(default=None, repr=False, compare=False)
+    _dir_cache: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @property
     def directions(self) -> np.ndarray:
-        d = self.tails - self.heads
-        return d / np.maximum(rot.vnorm(d, keepdims=True), 1e-12)
+        """(F,16,3) unit bone directions (computed once; read-only)."""
+        if self._dir_cache is None:
+            d = self.tails - self.heads
+            d = d / np.maximum(rot.vnorm(d, keepdims=True), 1e-12)
+            d.flags.writeable = False
+            self._dir_cache = d
+        return self._dir_cache
 
 
 def _tail_points(motion, mapping: Mapping, rig: Rig, wq, wp) -> np.ndarray:
@@ -503,13 +512,19 @@ def _plane_normal(a: np.ndarray, b: np.ndarray, fallback: np.ndarray) -> np.ndar
 def reference_frames(src: SourceSkeleton, rig: Rig = RIG) -> np.ndarray:
     """(F,16,4) rest-aligned source frames ``S(t) * A`` (see step 3 of the module docstring):
     what each rig bone's world frame would be if the rig had every DOF of the source."""
+    cached = src._ref_cache
+    if cached is not None and cached[0] is rig:
+        return cached[1]
     g = _facing_rotation(src.rest_heads, rig)
     rest_q = rot.qfrom_matrix(rig.rest_frames)
     tgt_dir = rig.tails - rig.heads
     rest_dir = src.rest_tails - src.rest_heads
     q_align = rot.qbetween(rot.qrot(g, tgt_dir), rest_dir)  # (16,4)
     A = rot.qmul(rot.qconj(src.rest_rotations), rot.qmul(q_align, rot.qmul(g, rest_q)))
-    return rot.qmul(src.rotations, A[None])
+    ref = rot.qmul(src.rotations, A[None])
+    ref.flags.writeable = False  # shared by every caller
+    src._ref_cache = (rig, ref)
+    return ref
 
 
 def _desired_frames(src: SourceSkeleton, rig: Rig, solver: _Solver) -> np.ndarray:

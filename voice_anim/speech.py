@@ -357,7 +357,7 @@ class PocketsphinxEngine(_Engine):
     _STOP = frozenset({"the", "a", "an", "to", "at", "in"})
 
     def __init__(self, grammar: Grammar, model_dir: str | None = None,
-                 garbage_mass: float = 0.5, min_coverage: float = 0.8,
+                 garbage_mass: float = 0.15, min_coverage: float = 0.8,
                  grammar_options: dict | None = None):
         ps = _pocketsphinx()
         self.grammar_options = dict(grammar_options or {})

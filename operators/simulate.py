@@ -174,6 +174,7 @@ class _SceneSnapshot:
     frame: int
     queue: list               # (payload, frame, source)
     obstacles: set            # names of objects in the obstacles collection
+    actions: set              # names of every action
     objects: dict = field(default_factory=dict)   # name -> _ObjectSnapshot
 
 
@@ -219,7 +220,33 @@ def _find_clip_source(keyword: str):
     return named[0] if named else None
 
 
-def in_place_clip(keyword: str, fps: float) -> ClipAction | None:
+def library_clip_source(keyword: str, character):
+    """An Action of the built-in motion library clip ``keyword`` (CMU, retargeted onto the rig),
+    made once per file and tagged ``voice_anim_clip``; None when the library has no such clip.
+
+    The library BVHs are already on the 16-joint rig, so this is a plain conversion of the BVH
+    into pose keys (no IK, no foot lock), written by the retarget side's bulk writer.
+    """
+    existing = _find_clip_source(keyword)
+    if existing is not None:
+        return existing
+    from ..voice_anim import library
+    from ..voice_anim.retarget import RetargetOptions, retarget
+    from .retarget import write_result_action
+    try:
+        library.clip_info(keyword)
+    except (KeyError, OSError, ValueError):
+        return None
+    options = RetargetOptions(ik_legs=False, foot_lock=False, ground=False,
+                              compute_metrics=False, rest="bind")
+    result = retarget(library.load_clip(keyword), "auto", options)
+    action = write_result_action(character, result, f"Library {keyword}", frame_start=1)
+    action[CLIP_TAG_PROP] = keyword
+    action["voice_anim_library"] = True
+    return action
+
+
+def in_place_clip(keyword: str, fps: float, character=None) -> ClipAction | None:
     """The clip action for ``keyword`` with its root travel removed, or None when there is none.
 
     The source is an action tagged ``action["voice_anim_clip"] = keyword`` (or named after the
@@ -228,6 +255,9 @@ def in_place_clip(keyword: str, fps: float) -> ClipAction | None:
     stride-matched playback rate divides by.
     """
     source = _find_clip_source(keyword)
+    if source is None and character is not None and character.type == 'ARMATURE' \
+            and ROOT_BONE in character.pose.bones:
+        source = library_clip_source(keyword, character)
     if source is None:
         return None
     cached = [a for a in bpy.data.actions if a.get(IN_PLACE_PROP) == source.name]
@@ -352,11 +382,15 @@ class SimulationSession:
             frame=scene.frame_current,
             queue=[(i.payload, i.frame, i.source) for i in items],
             obstacles={o.name for o in scene_io.obstacle_objects(scene)},
+            actions=set(bpy.data.actions.keys()),
             objects={o.name: _snapshot_object(o) for o in chars})
 
         grid, heights = self._build_grid(context)
+        rigs = [o for o in chars if o.type == 'ARMATURE' and ROOT_BONE in o.pose.bones]
         for keyword in CLIP_KEYWORDS:
-            clip = in_place_clip(keyword, self.fps) if settings.use_clips else None
+            clip = None
+            if settings.use_clips and rigs:
+                clip = in_place_clip(keyword, self.fps, rigs[0])
             if clip is not None:
                 self.clips[keyword] = clip
         config_values = scene_io.sim_config_kwargs(settings)
@@ -650,6 +684,10 @@ class SimulationSession:
             action = bpy.data.actions.get(name)
             if action is not None and action.users == 0:
                 bpy.data.actions.remove(action)
+        for action in list(bpy.data.actions):   # library clips and in-place copies of this run
+            if action.name not in snap.actions and (action.get(IN_PLACE_PROP)
+                                                    or action.get("voice_anim_library")):
+                bpy.data.actions.remove(action)
         self.actions.clear()
         items = scene.voice_anim.commands.items
         items.clear()
@@ -677,14 +715,28 @@ def make_obstacle_cube(scene, location, size: float):
     return obj
 
 
-def _segments(clips: list[str]) -> list[tuple[int, int, str]]:
-    """Runs of equal clip names: (first index, end index exclusive, clip)."""
+MIN_TRAVEL_SPEED = 0.3   # m/s; a clip whose root moves slower is not stride-matched
+IN_PLACE_KEYWORDS = ("idle", "turn_left", "turn_right")
+MIN_RUN_FRAMES = 8   # shorter runs of a clip join their neighbour: no 2-frame flicker
+
+
+def _segments(clips: list[str], min_run: int = MIN_RUN_FRAMES) -> list[tuple[int, int, str]]:
+    """Runs of equal clip names: (first index, end index exclusive, clip); a run shorter than
+    ``min_run`` frames is absorbed by the run before it (the first one by the run after)."""
     runs, start = [], 0
     for i in range(1, len(clips) + 1):
         if i == len(clips) or clips[i] != clips[start]:
-            runs.append((start, i, clips[start]))
+            runs.append([start, i, clips[start]])
             start = i
-    return runs
+    merged = []
+    for run in runs:
+        if merged and (run[1] - run[0] < min_run or run[2] == merged[-1][2]):
+            merged[-1][1] = run[1]
+        elif merged and merged[-1][1] - merged[-1][0] < min_run:
+            merged[-1][1], merged[-1][2] = run[1], run[2]
+        else:
+            merged.append(run)
+    return [tuple(r) for r in merged]
 
 
 def layout_clip_strips(obj, record: _Record, clips: dict, fps: float) -> None:
@@ -715,12 +767,21 @@ def layout_clip_strips(obj, record: _Record, clips: dict, fps: float) -> None:
         if clip is None:
             continue
         # Stride matching: ground covered per frame = clip root motion played per frame.
-        rate = speed / clip.root_speed if clip.root_speed > 1e-6 else 1.0
+        # Clips that barely travel (idle, turning on the spot, play clips) play at their own pace.
+        travels = clip.root_speed >= MIN_TRAVEL_SPEED and clip.keyword not in IN_PLACE_KEYWORDS
+        rate = speed / clip.root_speed if travels else 1.0
         rate = min(max(rate, 0.1), 10.0)
         start = frames[first] - (BLEND_FRAMES / 2.0 if placed else 0.0)
         stop = frames[end - 1] + 1 + (BLEND_FRAMES / 2.0 if end < len(frames) else 0.0)
         track = tracks[placed % 2]
-        strip = track.strips.new(f"{keyword} {frames[first]}", int(math.floor(start)), clip.action)
+        try:
+            strip = track.strips.new(f"{keyword} {frames[first]}", int(math.floor(start)),
+                                     clip.action)
+        except RuntimeError:   # no room on this track (very short runs): a track of its own
+            track = anim.nla_tracks.new()
+            track.name = TRACK_CLIPS[placed % 2]
+            strip = track.strips.new(f"{keyword} {frames[first]}", int(math.floor(start)),
+                                     clip.action)
         strip.use_auto_blend = False
         strip.blend_type = 'REPLACE'
         strip.extrapolation = 'NOTHING' if placed else 'HOLD_FORWARD'

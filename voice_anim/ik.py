@@ -33,35 +33,131 @@ def two_bone_end(root, w_upper, c_quat, theta, len_upper, len_lower):
 
 def ccd_two_bone(root, w_upper, c_quat, theta, len_upper, len_lower, goal,
                  limits=(0.0, np.radians(155.0)), iterations: int = 10, tol: float = 1e-4,
-                 clamp_upper=None):
+                 clamp_upper=None, clamp_upper_components=None):
     """Solve for (w_upper (N,4), theta (N,)) so the chain end reaches ``goal`` (N,3).
 
     ``clamp_upper(w_upper) -> w_upper``, if given, puts the upper bone back inside its joint
-    limits after every step, so the solution respects them (the hinge then does more work)."""
-    w_upper = np.array(w_upper, float)
+    limits after every step, so the solution respects them (the hinge then does more work).
+    ``clamp_upper_components`` is the same on a tuple of the four component arrays (w, x, y, z)
+    (what the solver runs on, see below); give one of the two.
+
+    The iterations run on component-major data (a tuple of contiguous 1-D arrays per quaternion
+    or vector): the same products as :mod:`voice_anim.rotations` element for element, without
+    the strided component access of (N, 4) arrays."""
+    W = _comps(np.array(w_upper, float))
     theta = np.array(theta, float)
-    c_quat = np.asarray(c_quat, float)
+    C = tuple(np.asarray(c_quat, float)[..., k] for k in range(4))
+    R = _comps(np.asarray(root, float))
+    G = _comps(np.asarray(goal, float))
     lo, hi = limits
-    goal_root = goal - root
+    goal_root = _vsub(G, R)
     for _ in range(iterations):
         # the knee and the hinge frame depend on the upper bone only: once per iteration
-        w_uc = rot.qmul(w_upper, c_quat)
-        knee = root + len_upper * rot.qaxis(w_upper, 1)
-        end = knee + len_lower * rot.qaxis(rot.qmul_axis(w_uc, "X", theta), 1)
-        if np.max(rot.vnorm(end - goal), initial=0.0) < tol:
+        w_uc = _qmul(W, C)
+        knee = _vadd_scaled(R, len_upper, _qaxis(W, 1))
+        end = _vadd_scaled(knee, len_lower, _qaxis(_qmul_axis_x(w_uc, theta), 1))
+        if np.max(_vnorm(_vsub(end, G)), initial=0.0) < tol:
             break
         # 1) hinge about its axis
-        axis = rot.qaxis(w_uc, 0)
-        u = end - knee
-        g = goal - knee
-        u_p = u - axis * rot.vdot(u, axis, keepdims=True)
-        g_p = g - axis * rot.vdot(g, axis, keepdims=True)
-        phi = np.arctan2(rot.vdot(axis, rot.cross(u_p, g_p)), rot.vdot(u_p, g_p))
+        axis = _qaxis(w_uc, 0)
+        u = _vsub(end, knee)
+        g = _vsub(G, knee)
+        du, dg = _vdot(u, axis), _vdot(g, axis)
+        u_p = tuple(uk - ak * du for uk, ak in zip(u, axis))
+        g_p = tuple(gk - ak * dg for gk, ak in zip(g, axis))
+        phi = np.arctan2(_vdot(axis, _cross(u_p, g_p)), _vdot(u_p, g_p))
         theta = np.clip(theta + phi, lo, hi)
         # 2) upper bone: shortest arc from the current end direction to the goal direction
-        end = knee + len_lower * rot.qaxis(rot.qmul_axis(w_uc, "X", theta), 1)
-        q = rot.qbetween(end - root, goal_root)
-        w_upper = rot.qnormalize(rot.qmul(q, w_upper))
-        if clamp_upper is not None:
-            w_upper = clamp_upper(w_upper)
-    return w_upper, theta
+        end = _vadd_scaled(knee, len_lower, _qaxis(_qmul_axis_x(w_uc, theta), 1))
+        q = _qbetween(_vsub(end, R), goal_root)
+        W = _qnormalize(_qmul(q, W))
+        if clamp_upper_components is not None:
+            W = clamp_upper_components(W)
+        elif clamp_upper is not None:
+            W = _comps(clamp_upper(np.stack(W, axis=-1)))
+    return np.stack(W, axis=-1), theta
+
+
+# ----------------------------------------------------------------------- component-major math
+# Each mirrors the function of the same name in rotations.py operation for operation (so the
+# values are identical), on tuples of component arrays.
+def _comps(a: np.ndarray) -> tuple:
+    return tuple(np.ascontiguousarray(a[..., k]) for k in range(a.shape[-1]))
+
+
+def _vsub(a, b):
+    return tuple(x - y for x, y in zip(a, b))
+
+
+def _vadd_scaled(a, s, b):
+    return tuple(x + s * y for x, y in zip(a, b))
+
+
+def _vdot(a, b):
+    out = a[0] * b[0]
+    for k in range(1, len(a)):
+        out = out + a[k] * b[k]
+    return out
+
+
+def _vnorm(a):
+    return np.sqrt(_vdot(a, a))
+
+
+def _cross(a, b):
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
+
+
+def _qmul(a, b):
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw)
+
+
+def _qmul_axis_x(q, angle):
+    """``q * axis_quat('X', angle)`` (rotations.qmul_axis)."""
+    half = 0.5 * np.asarray(angle, float)
+    c, s = np.cos(half), np.sin(half)
+    w, x, y, z = q
+    return (w * c - x * s, x * c + w * s, y * c + z * s, z * c - y * s)
+
+
+def _qaxis(q, k: int):
+    w, x, y, z = q
+    if k == 0:
+        return (1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y))
+    if k == 1:
+        return (2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x))
+    return (2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y))
+
+
+def _qnormalize(q):
+    n = _vnorm(q)
+    d = np.where(n < 1e-12, 1.0, n)
+    return tuple(c / d for c in q)
+
+
+def _qbetween(u, v):
+    nu = np.maximum(_vnorm(u), 1e-12)
+    nv = np.maximum(_vnorm(v), 1e-12)
+    un = tuple(c / nu for c in u)
+    vn = tuple(c / nv for c in v)
+    d = _vdot(un, vn)
+    c = _cross(un, vn)
+    q = [1.0 + d, c[0], c[1], c[2]]
+    opposite = (1.0 + d) < 1e-9
+    if np.any(opposite):
+        uo = np.stack([c_[opposite] for c_ in un], axis=-1)
+        alt = np.where(np.abs(uo[:, :1]) < 0.9, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))
+        perp = rot.cross(uo, alt)
+        perp /= rot.vnorm(perp, keepdims=True)
+        q = [x.copy() for x in q]
+        q[0][opposite] = 0.0
+        for k in range(3):
+            q[1 + k][opposite] = perp[:, k]
+    return _qnormalize(tuple(q))

@@ -699,10 +699,13 @@ def _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads, tails, contac
             e = _project(rot.qmul(pf_inv, w), rig.joints[_j], None, True)
             return rot.qmul(pf, rot.qfrom_euler(e, rig.joints[_j].rotation_order))
 
+        clamp_c = _clamp_3dof_components(rig.joints[kt], pf) if opts.limits else None
+
         w_new, th_new = ik_mod.ccd_two_bone(heads[active, kt], wt, solver.c[ks], theta,
                                             rig.lengths[kt], rig.lengths[ks], goal[active],
                                             limits=(np.radians(lo), np.radians(hi)),
-                                            clamp_upper=clamp if opts.limits else None)
+                                            clamp_upper=clamp if opts.limits and clamp_c is None else None,
+                                            clamp_upper_components=clamp_c)
         foot_world = world_q[active, kf]  # keep the foot's world orientation
         # thigh (3 DOF): exact
         e = _project(rot.qmul(pf_inv, w_new), rig.joints[kt], None, opts.limits)  # 3 DOF: limits only
@@ -724,6 +727,55 @@ def _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads, tails, contac
         e, q, wq = solver.solve_joint(kf, w_s, foot_world, d)
         euler_app[active, kf], local_q[active, kf], world_q[active, kf] = e, q, wq
     return world_q, euler_app, local_q
+
+
+def _clamp_3dof_components(joint, pf: np.ndarray):
+    """The leg IK's thigh clamp ``W -> pf * Q(limited euler(pf^-1 W))`` on component tuples (see
+    ik.ccd_two_bone), the same operations as ``_project(..., limits_3dof=True)`` for a 3-DOF
+    joint with limits; None for any other joint (the caller then uses the array version)."""
+    if len(joint.dof) != 3 or not joint.limits:
+        return None
+    order = joint.rotation_order
+    pf_c = ik_mod._comps(pf)
+    pf_inv_c = ik_mod._comps(rot.qconj(pf))
+    bounds = [(k, np.radians(joint.limits[a][0]), np.radians(joint.limits[a][1]))
+              for k, a in enumerate(order) if a in joint.limits]
+
+    def clamp(w):
+        P = ik_mod._qnormalize(ik_mod._qmul(pf_inv_c, w))
+        e = list(rot.euler_from_components(*P, order))
+        alt = [_wrap(e[0] + np.pi), _wrap(np.pi - e[1]), _wrap(e[2] + np.pi)]
+        pick = (np.abs(alt[0]) + np.abs(alt[1]) + np.abs(alt[2])) < \
+            (np.abs(e[0]) + np.abs(e[1]) + np.abs(e[2]))
+        e = [np.where(pick, a_, e_) for a_, e_ in zip(alt, e)]
+        for k, lo, hi in bounds:
+            e[k] = np.clip(e[k], lo, hi)
+        # qfrom_euler: the first axis quaternion, then the others multiplied on the left
+        half = 0.5 * e[0]
+        q = [np.zeros_like(half)] * 4
+        q[0] = np.cos(half)
+        q[1 + "XYZ".index(order[0])] = np.sin(half)
+        for i in range(1, 3):
+            q = list(_qmul_axis_left(q, order[i], e[i]))
+        return ik_mod._qmul(pf_c, tuple(q))
+
+    return clamp
+
+
+def _qmul_axis_left(q, axis: str, angle):
+    """``axis_quat(axis, angle) * q`` on components (rotations.qmul_axis(left=True))."""
+    half = 0.5 * np.asarray(angle, float)
+    c, s = np.cos(half), np.sin(half)
+    k = "XYZ".index(axis)
+    w = q[0]
+    v = q[1:]
+    qk, q1, q2 = v[k], v[(k + 1) % 3], v[(k + 2) % 3]
+    out = [None] * 4
+    out[0] = w * c - qk * s
+    out[1 + k] = qk * c + w * s
+    out[1 + (k + 1) % 3] = q1 * c - q2 * s
+    out[1 + (k + 2) % 3] = q2 * c + q1 * s
+    return tuple(out)
 
 
 def _arm_ik(solver, rig, root, world_q, euler_app, local_q, heads, src, scale):

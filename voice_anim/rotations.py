@@ -324,7 +324,17 @@ def qto_euler(q: np.ndarray, order: str) -> np.ndarray:
     """Same as ``matrix_to_euler(qto_matrix(q), order)``, computing only the matrix entries
     the decomposition reads."""
     q = qnormalize(np.asarray(q, float))
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    a, b, c = euler_from_components(q[..., 0], q[..., 1], q[..., 2], q[..., 3], order)
+    out = np.empty(q.shape[:-1] + (3,))
+    out[..., 0] = a
+    out[..., 1] = b
+    out[..., 2] = c
+    return out
+
+
+def euler_from_components(w, x, y, z, order: str):
+    """(a, b, c) Euler angles in applied ``order`` of the normalised quaternion given as its four
+    component arrays (the core of :func:`qto_euler`)."""
     i, j, k = (_AXIS[a] for a in order)
     sign = 1.0 if (j - i) % 3 == 1 else -1.0
     sb = np.clip(-sign * _qmatrix_entry(w, x, y, z, k, i), -1.0, 1.0)
@@ -337,11 +347,7 @@ def qto_euler(q: np.ndarray, order: str) -> np.ndarray:
         a_g = np.arctan2(-sign * _qmatrix_entry(w, x, y, z, j, k), _qmatrix_entry(w, x, y, z, j, j))
         a = np.where(gimbal, a_g, a)
         c = np.where(gimbal, 0.0, c)
-    out = np.empty(q.shape[:-1] + (3,))
-    out[..., 0] = a
-    out[..., 1] = b
-    out[..., 2] = c
-    return out
+    return a, b, c
 
 
 def qcontinuous(q: np.ndarray, axis: int = 0) -> np.ndarray:

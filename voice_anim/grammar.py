@@ -81,6 +81,7 @@ class Grammar:
     synonyms: dict[str, str] = field(default_factory=dict)   # token -> canonical token
     runtime_slots: dict[str, str] = field(default_factory=dict)  # slot -> "names" | "clips"
     garbage_words: list[str] = field(default_factory=list)   # filler vocabulary for rejection
+    pronunciations: dict[str, list[str]] = field(default_factory=dict)  # extra ARPAbet variants
     path: str | None = None
     _cache: dict = field(default_factory=dict, repr=False)
 
@@ -234,5 +235,6 @@ def load_grammar(lang: str, grammars_dir: str | Path | None = None) -> Grammar:
         synonyms=dict(data.get("synonyms", {})),
         runtime_slots=dict(data.get("runtime_slots", {})),
         garbage_words=[str(w).lower() for w in data.get("garbage", ())],
+        pronunciations={k.lower(): list(v) for k, v in data.get("pronunciations", {}).items()},
         path=str(path),
     )

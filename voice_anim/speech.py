@@ -375,7 +375,10 @@ class PocketsphinxEngine(_Engine):
             raise SpeechError(f"pocketsphinx model folder {base} has no acoustic model (mdef) or "
                               f"cmudict-en-us.dict; choose the folder of an en-us model")
         self.hmm, self.dict_path = str(hmm), str(dict_path)
-        self.pron = _cmudict(self.dict_path)
+        self.pron = dict(_cmudict(self.dict_path))
+        for word, extra in grammar.pronunciations.items():
+            # non-US variants (British "faster" F AA S T AH...); cmudict is American English
+            self.pron[word] = self.pron.get(word, []) + [p for p in extra if p not in self.pron.get(word, [])]
         self.workdir = Path(os.environ.get("TMPDIR", "/tmp")) / f"voice_anim_ps_{os.getpid()}_{id(self)}"
         self.workdir.mkdir(parents=True, exist_ok=True)
         self.missing_words: list[str] = []
@@ -444,6 +447,11 @@ class PocketsphinxEngine(_Engine):
         heard = h2.hypstr if h2 else ""
         command = self.grammar.parse(said, self.names, self.clips) if said else None
         if command is None:
+            # the grammar search ended inside a longer phrase ("follow ..." for "run"); when the
+            # verification search heard exactly one whole command, that is the better answer
+            heard_command = self.grammar.parse(heard, self.names, self.clips) if heard else None
+            if heard_command is not None and said:
+                return heard, heard_command, 0.6, ""
             return heard or said, None, 0.0, "out of grammar"
         support = self._confidence(command, said, heard)
         # coverage: the command's words must span the speech; a command found inside a

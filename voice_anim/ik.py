@@ -16,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 
 from . import rotations as rot
+from .rotations import (_comps, _cross, _qaxis, _qbetween, _qmul, _qmul_axis_x,  # noqa: F401
+                        _qnormalize, _vadd_scaled, _vdot, _vnorm, _vsub)
 
 __all__ = ["ccd_two_bone", "two_bone_end"]
 
@@ -76,88 +78,3 @@ def ccd_two_bone(root, w_upper, c_quat, theta, len_upper, len_lower, goal,
         elif clamp_upper is not None:
             W = _comps(clamp_upper(np.stack(W, axis=-1)))
     return np.stack(W, axis=-1), theta
-
-
-# ----------------------------------------------------------------------- component-major math
-# Each mirrors the function of the same name in rotations.py operation for operation (so the
-# values are identical), on tuples of component arrays.
-def _comps(a: np.ndarray) -> tuple:
-    return tuple(np.ascontiguousarray(a[..., k]) for k in range(a.shape[-1]))
-
-
-def _vsub(a, b):
-    return tuple(x - y for x, y in zip(a, b))
-
-
-def _vadd_scaled(a, s, b):
-    return tuple(x + s * y for x, y in zip(a, b))
-
-
-def _vdot(a, b):
-    out = a[0] * b[0]
-    for k in range(1, len(a)):
-        out = out + a[k] * b[k]
-    return out
-
-
-def _vnorm(a):
-    return np.sqrt(_vdot(a, a))
-
-
-def _cross(a, b):
-    a0, a1, a2 = a
-    b0, b1, b2 = b
-    return (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
-
-
-def _qmul(a, b):
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return (aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw)
-
-
-def _qmul_axis_x(q, angle):
-    """``q * axis_quat('X', angle)`` (rotations.qmul_axis)."""
-    half = 0.5 * np.asarray(angle, float)
-    c, s = np.cos(half), np.sin(half)
-    w, x, y, z = q
-    return (w * c - x * s, x * c + w * s, y * c + z * s, z * c - y * s)
-
-
-def _qaxis(q, k: int):
-    w, x, y, z = q
-    if k == 0:
-        return (1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y))
-    if k == 1:
-        return (2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x))
-    return (2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y))
-
-
-def _qnormalize(q):
-    n = _vnorm(q)
-    d = np.where(n < 1e-12, 1.0, n)
-    return tuple(c / d for c in q)
-
-
-def _qbetween(u, v):
-    nu = np.maximum(_vnorm(u), 1e-12)
-    nv = np.maximum(_vnorm(v), 1e-12)
-    un = tuple(c / nu for c in u)
-    vn = tuple(c / nv for c in v)
-    d = _vdot(un, vn)
-    c = _cross(un, vn)
-    q = [1.0 + d, c[0], c[1], c[2]]
-    opposite = (1.0 + d) < 1e-9
-    if np.any(opposite):
-        uo = np.stack([c_[opposite] for c_ in un], axis=-1)
-        alt = np.where(np.abs(uo[:, :1]) < 0.9, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))
-        perp = rot.cross(uo, alt)
-        perp /= rot.vnorm(perp, keepdims=True)
-        q = [x.copy() for x in q]
-        q[0][opposite] = 0.0
-        for k in range(3):
-            q[1 + k][opposite] = perp[:, k]
-    return _qnormalize(tuple(q))

@@ -121,6 +121,43 @@ class Motion:
         """(F, J, 4) quaternions (w, x, y, z) of each joint's channels, per-joint order."""
         return np.ascontiguousarray(self._local_rotations_jm().transpose(1, 0, 2))
 
+    def _local_rotations_components(self) -> tuple:
+        """:meth:`local_rotations` as four (J, F) component arrays (w, x, y, z)."""
+        F, J = self.n_frames, len(self.joints)
+        out = (np.ones((J, F)), np.zeros((J, F)), np.zeros((J, F)), np.zeros((J, F)))
+        starts = self._channel_starts()
+        groups: dict[tuple, list[tuple[int, list[int]]]] = {}
+        for ji, joint in enumerate(self.joints):
+            cols = [int(starts[ji] + k) for k, c in enumerate(joint.channels) if c.endswith("rotation")]
+            axes = tuple(c[0] for c in joint.channels if c.endswith("rotation"))
+            if cols:
+                groups.setdefault(axes, []).append((ji, cols))
+        data_t = self.channel_data.T
+        for axes, members in groups.items():
+            idx = np.array([m[0] for m in members])
+            cols = np.array([m[1] for m in members])  # (G, n)
+            ang = np.radians(data_t[cols])  # (G, n, F)
+            # axis_quat(axes[0]) then right products with the next axes (rotations.qmul_axis)
+            half = 0.5 * ang[:, 0]
+            zero = np.zeros_like(half)
+            q = [np.cos(half), zero, zero, zero]
+            q[1 + "XYZ".index(axes[0])] = np.sin(half)
+            for k in range(1, len(axes)):
+                half = 0.5 * ang[:, k]
+                c, s = np.cos(half), np.sin(half)
+                a = "XYZ".index(axes[k])
+                w, v = q[0], q[1:]
+                qk, q1, q2 = v[a], v[(a + 1) % 3], v[(a + 2) % 3]
+                nq = [None] * 4
+                nq[0] = w * c - qk * s
+                nq[1 + a] = qk * c + w * s
+                nq[1 + (a + 1) % 3] = q1 * c + q2 * s
+                nq[1 + (a + 2) % 3] = q2 * c - q1 * s
+                q = nq
+            for dst, val in zip(out, q):
+                dst[idx] = val
+        return out
+
     def _local_rotations_jm(self) -> np.ndarray:
         """:meth:`local_rotations` joint-major, (J, F, 4)."""
         F, J = self.n_frames, len(self.joints)
@@ -159,27 +196,37 @@ class Motion:
     # ----------------------------------------------------------------- world values
     def world_transforms(self) -> tuple[np.ndarray, np.ndarray]:
         """(world_rotations (F,J,4), world_positions (F,J,3)) by forward kinematics."""
-        # joint-major (J, F, .) arrays, and one step per depth level of the hierarchy (all the
-        # joints of a level at once): the same products per element as joint by joint
-        lq = self._local_rotations_jm()
-        lp = np.ascontiguousarray(self.local_positions().transpose(1, 0, 2))
+        # component-major (J, F) arrays (rotations' component helpers), and one step per depth
+        # level of the hierarchy (all the joints of a level at once): the same products per
+        # element as joint by joint on (F, J, 4) arrays
+        lq = self._local_rotations_components()
+        lp_full = self.local_positions()
+        lp = tuple(np.ascontiguousarray(lp_full[..., k].T) for k in range(3))
         parents = self.parents
-        wq = np.empty_like(lq)
-        wp = np.empty_like(lp)
+        J, F = len(parents), self.n_frames
+        wq = tuple(np.empty((J, F)) for _ in range(4))
+        wp = tuple(np.empty((J, F)) for _ in range(3))
         depth = np.zeros(len(parents), dtype=np.int64)
         for i, p in enumerate(parents):  # parents come first in file order
             depth[i] = 0 if p < 0 else depth[p] + 1
         roots = np.flatnonzero(parents < 0)
-        wq[roots] = lq[roots]
-        wp[roots] = lp[roots]
+        for dst, src in zip(wq + wp, lq + lp):
+            dst[roots] = src[roots]
         for level in range(1, int(depth.max(initial=0)) + 1):
             idx = np.flatnonzero(depth == level)
             par = parents[idx]
-            wq_p = wq[par]
-            wq[idx] = rot.qmul(wq_p, lq[idx])
-            wp[idx] = wp[par] + rot.qrot(wq_p, lp[idx])
-        return (np.ascontiguousarray(wq.transpose(1, 0, 2)),
-                np.ascontiguousarray(wp.transpose(1, 0, 2)))
+            q_p = tuple(c[par] for c in wq)
+            v = tuple(c[idx] for c in lp)
+            for dst, val in zip(wq, rot._qmul(q_p, tuple(c[idx] for c in lq))):
+                dst[idx] = val
+            # qrot(q_p, v) = v + w t + u x t, t = 2 u x v
+            u = q_p[1:]
+            t = tuple(2.0 * c for c in rot._cross(u, v))
+            ut = rot._cross(u, t)
+            for k in range(3):
+                wp[k][idx] = wp[k][par] + (v[k] + q_p[0] * t[k] + ut[k])
+        return (np.ascontiguousarray(np.stack(wq, axis=-1).transpose(1, 0, 2)),
+                np.ascontiguousarray(np.stack(wp, axis=-1).transpose(1, 0, 2)))
 
     def world_positions(self) -> np.ndarray:
         return self.world_transforms()[1]

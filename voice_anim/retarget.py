@@ -453,6 +453,29 @@ class _Solver:
         q = rot.qfrom_euler(e, joint.rotation_order)
         return e, q, rot.qmul(pf, q)
 
+    def solve_joint_components(self, j: int, w_parent_c, w_des: np.ndarray, d_des: np.ndarray,
+                               limits_3dof: bool = True):
+        """:meth:`solve_joint` with the quaternion products on component tuples (the parent's
+        world frame comes and the joint's goes as a tuple too); same values.
+        -> (euler, local quat, world quat (N,4), world quat components)."""
+        joint = self.rig.joints[j]
+        if w_parent_c is None:
+            pf = tuple(self.rest_q[j][k] for k in range(4))
+        else:
+            pf = rot._qmul(w_parent_c, tuple(self.c[j][k] for k in range(4)))
+        pf_inv = (pf[0], -pf[1], -pf[2], -pf[3])
+        P = np.stack(rot._qmul(pf_inv, rot._comps(w_des)), axis=-1)
+        # qrot(pf_inv, d) = d + w t + u x t, t = 2 u x d
+        d = rot._comps(d_des)
+        u = pf_inv[1:]
+        t = tuple(2.0 * c for c in rot._cross(u, d))
+        ut = rot._cross(u, t)
+        v_local = np.stack([d[k] + pf_inv[0] * t[k] + ut[k] for k in range(3)], axis=-1)
+        e = _project(P, joint, v_local, limits_3dof)
+        q = rot.qfrom_euler(e, joint.rotation_order)
+        w_c = rot._qmul(pf, rot._comps(q))
+        return e, q, np.stack(w_c, axis=-1), w_c
+
     def fk(self, root_pos: np.ndarray, world_q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Heads and tails (F,16,3) from root positions and world bone frames."""
         F = world_q.shape[0]
@@ -521,9 +544,11 @@ def reference_frames(src: SourceSkeleton, rig: Rig = RIG) -> np.ndarray:
     rest_dir = src.rest_tails - src.rest_heads
     q_align = rot.qbetween(rot.qrot(g, tgt_dir), rest_dir)  # (16,4)
     A = rot.qmul(rot.qconj(src.rest_rotations), rot.qmul(q_align, rot.qmul(g, rest_q)))
-    ref = rot.qmul(src.rotations, A[None])
+    # component-major product (rotations._qmul: the same values as rot.qmul(src.rotations, A))
+    ref_c = rot._qmul(rot._comps(src.rotations), tuple(A[:, k] for k in range(4)))
+    ref = np.stack(ref_c, axis=-1)
     ref.flags.writeable = False  # shared by every caller
-    src._ref_cache = (rig, ref)
+    src._ref_cache = (rig, ref, ref_c)
     return ref
 
 
@@ -532,10 +557,12 @@ def _desired_frames(src: SourceSkeleton, rig: Rig, solver: _Solver) -> np.ndarra
     names = rig.names
     i = {n: k for k, n in enumerate(names)}
     d_src = src.directions  # (F,16,3)
-    w_ref = reference_frames(src, rig)  # (F,16,4)
-    # swing the reference onto the exact direction
-    y_ref = rot.qaxis(w_ref, 1)
-    w_des = rot.qmul(rot.qbetween(y_ref, d_src), w_ref)
+    reference_frames(src, rig)  # (F,16,4), kept on src with its components
+    w_ref_c = src._ref_cache[2]
+    # swing the reference onto the exact direction (component-major, same values as
+    # qmul(qbetween(qaxis(w_ref, 1), d_src), w_ref))
+    y_ref = rot._qaxis(w_ref_c, 1)
+    w_des = np.stack(rot._qmul(rot._qbetween(y_ref, rot._comps(d_src)), w_ref_c), axis=-1)
     # twist rules
     h = src.heads
     hip_lat = h[:, i["Left_Thigh"]] - h[:, i["Right_Thigh"]]
@@ -585,9 +612,10 @@ def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
     euler_jm = np.zeros((J, F, 3))
     local_jm = np.empty((J, F, 4))
     world_jm = np.empty((J, F, 4))
+    world_c: dict[int, tuple] = {}
     for j, p in enumerate(rig.parents):
-        e, q, w = solver.solve_joint(j, None if p < 0 else world_jm[p], w_des_jm[j], d_src_jm[j],
-                                     opts.limits)
+        e, q, w, world_c[j] = solver.solve_joint_components(
+            j, None if p < 0 else world_c[int(p)], w_des_jm[j], d_src_jm[j], opts.limits)
         euler_jm[j], local_jm[j], world_jm[j] = e, q, w
     euler_app = np.ascontiguousarray(euler_jm.transpose(1, 0, 2))
     local_q = np.ascontiguousarray(local_jm.transpose(1, 0, 2))

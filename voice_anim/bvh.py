@@ -556,9 +556,12 @@ def _parse_frames(data_lines: list[str], first_line: int, n_ch: int, path, warni
     """Frame rows -> (F, C) array. Fast path: one C-level parse of the whole block
     (``np.fromstring``), taken only when the block holds plain decimal numbers and nothing else;
     otherwise one split + one float conversion, then the line-by-line path for errors."""
-    blob = "\n".join(data_lines)
     if n_ch == 0:
         return np.zeros((sum(1 for ln in data_lines if ln.strip()), 0))
+    table = _fast_table(data_lines, n_ch)
+    if table is not None:
+        return table
+    blob = "\n".join(data_lines)
     values = _fast_floats(blob)
     if values is None:
         try:
@@ -593,6 +596,22 @@ def _parse_frames(data_lines: list[str], first_line: int, n_ch: int, path, warni
                            f"{n_ch} channels", path, lineno)
         frames.append(row)
     return np.array(frames, float).reshape(-1, n_ch)
+
+
+def _fast_table(data_lines: list[str], n_ch: int) -> np.ndarray | None:
+    """(F, n_ch) from numpy's C text reader when every non-blank line holds exactly ``n_ch``
+    finite numbers (no comment character, no other separator); None otherwise, and the caller
+    takes the general path (which also reports errors and irregular rows)."""
+    try:
+        with _warnings.catch_warnings():
+            _warnings.simplefilter("error")  # e.g. "input contained no data": not the fast path
+            table = np.loadtxt(data_lines, dtype=float, comments=None, delimiter=None, ndmin=2)
+    except Exception:  # noqa: BLE001 - any refusal means: use the general path
+        return None
+    if table.ndim != 2 or table.shape[1] != n_ch or table.shape[0] == 0 or \
+            not np.isfinite(table).all():
+        return None
+    return table
 
 
 _NUMBER_BYTES = b"0123456789.+-eE \t\n\r\f\v"

@@ -387,8 +387,12 @@ class PocketsphinxEngine(_Engine):
         for word, extra in grammar.pronunciations.items():
             # non-US variants (British "faster" F AA S T AH...); cmudict is American English
             self.pron[word] = self.pron.get(word, []) + [p for p in extra if p not in self.pron.get(word, [])]
-        self.workdir = Path(os.environ.get("TMPDIR", "/tmp")) / f"voice_anim_ps_{os.getpid()}_{id(self)}"
-        self.workdir.mkdir(parents=True, exist_ok=True)
+        import shutil
+        import tempfile
+        import weakref
+        # dictionary + verification LM files for the decoders; removed with the engine
+        self.workdir = Path(tempfile.mkdtemp(prefix="voice_anim_ps_"))
+        weakref.finalize(self, shutil.rmtree, str(self.workdir), True)
         self.missing_words: list[str] = []
         self.grammar_dec = None
         self.verify_dec = None

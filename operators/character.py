@@ -214,5 +214,19 @@ class VOICEANIM_OT_add_character(bpy.types.Operator):
         return {'FINISHED'}
 
 
+def _add_menu_entry(self, context):
+    self.layout.operator(VOICEANIM_OT_add_character.bl_idname, icon='ARMATURE_DATA')
+
+
 classes = (VOICEANIM_OT_add_character,)
-register, unregister = bpy.utils.register_classes_factory(classes)
+_register_classes, _unregister_classes = bpy.utils.register_classes_factory(classes)
+
+
+def register():
+    _register_classes()
+    bpy.types.VIEW3D_MT_add.append(_add_menu_entry)
+
+
+def unregister():
+    bpy.types.VIEW3D_MT_add.remove(_add_menu_entry)
+    _unregister_classes()

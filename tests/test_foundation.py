@@ -138,6 +138,18 @@ def _our_draw_handlers_and_timers(bpy) -> list[str]:
     return found
 
 
+def _our_menu_entries(bpy) -> list[str]:
+    found = []
+    for name in dir(bpy.types):
+        cls = getattr(bpy.types, name)
+        if isinstance(cls, type) and issubclass(cls, (bpy.types.Menu, bpy.types.Header, bpy.types.Panel)) \
+                and hasattr(cls, "_dyn_ui_initialize"):
+            for fn in cls._dyn_ui_initialize():
+                if "voice_anim" in getattr(fn, "__module__", ""):
+                    found.append(f"{name}:{fn.__name__}")
+    return found
+
+
 def test_register_unregister_register_leaks_nothing(blender):
     import addon_utils
 
@@ -152,10 +164,12 @@ def test_register_unregister_register_leaks_nothing(blender):
     assert not hasattr(bpy.types.Object, "voice_anim")
     assert _our_handlers(bpy) == []
     assert _our_draw_handlers_and_timers(bpy) == []
+    assert _our_menu_entries(bpy) == [], "menu draw functions left appended"
 
     addon_utils.enable(ADDON_MODULE, default_set=True, handle_error=_raise)
     assert _our_classes(bpy) == registered
     assert hasattr(bpy.types.Scene, "voice_anim")
+    assert any("add_menu_entry" in e for e in _our_menu_entries(bpy))
     assert bpy.ops.voiceanim.add_character() == {'FINISHED'}
 
 

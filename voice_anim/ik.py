@@ -17,7 +17,7 @@ import numpy as np
 
 from . import rotations as rot
 from .rotations import (_comps, _cross, _qaxis, _qbetween, _qmul, _qmul_axis_x,  # noqa: F401
-                        _qnormalize, _vadd_scaled, _vdot, _vnorm, _vsub)
+                        _qnormalize, _qrot, _vadd, _vadd_scaled, _vdot, _vnorm, _vsub)
 
 __all__ = ["ccd_two_bone", "two_bone_end"]
 
@@ -27,9 +27,9 @@ _X = np.array([1.0, 0.0, 0.0])
 
 def two_bone_end(root, w_upper, c_quat, theta, len_upper, len_lower):
     """(knee, end) world positions of the chain."""
-    knee = root + len_upper * rot.qaxis(w_upper, 1)
+    knee = root + rot.qrot(w_upper, _Y * len_upper)
     w_lower = rot.qmul_axis(rot.qmul(w_upper, c_quat), "X", theta)
-    end = knee + len_lower * rot.qaxis(w_lower, 1)
+    end = knee + rot.qrot(w_lower, _Y * len_lower)
     return knee, end
 
 
@@ -53,15 +53,17 @@ def ccd_two_bone(root, w_upper, c_quat, theta, len_upper, len_lower, goal,
     G = _comps(np.asarray(goal, float))
     lo, hi = limits
     goal_root = _vsub(G, R)
+    y_up = tuple(float(x) for x in _Y * len_upper)  # the bone vectors, as two_bone_end has them
+    y_low = tuple(float(x) for x in _Y * len_lower)
     for _ in range(iterations):
         # the knee and the hinge frame depend on the upper bone only: once per iteration
         w_uc = _qmul(W, C)
-        knee = _vadd_scaled(R, len_upper, _qaxis(W, 1))
-        end = _vadd_scaled(knee, len_lower, _qaxis(_qmul_axis_x(w_uc, theta), 1))
+        knee = _vadd(R, _qrot(W, y_up))
+        end = _vadd(knee, _qrot(_qmul_axis_x(w_uc, theta), y_low))
         if np.max(_vnorm(_vsub(end, G)), initial=0.0) < tol:
             break
         # 1) hinge about its axis
-        axis = _qaxis(w_uc, 0)
+        axis = _qrot(w_uc, (1.0, 0.0, 0.0))
         u = _vsub(end, knee)
         g = _vsub(G, knee)
         du, dg = _vdot(u, axis), _vdot(g, axis)
@@ -70,7 +72,7 @@ def ccd_two_bone(root, w_upper, c_quat, theta, len_upper, len_lower, goal,
         phi = np.arctan2(_vdot(axis, _cross(u_p, g_p)), _vdot(u_p, g_p))
         theta = np.clip(theta + phi, lo, hi)
         # 2) upper bone: shortest arc from the current end direction to the goal direction
-        end = _vadd_scaled(knee, len_lower, _qaxis(_qmul_axis_x(w_uc, theta), 1))
+        end = _vadd(knee, _qrot(_qmul_axis_x(w_uc, theta), y_low))
         q = _qbetween(_vsub(end, R), goal_root)
         W = _qnormalize(_qmul(q, W))
         if clamp_upper_components is not None:

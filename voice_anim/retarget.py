@@ -354,7 +354,7 @@ def _project(P: np.ndarray, joint, v_local: np.ndarray, limits_3dof: bool = True
             bc = _limit(joint, "Z", b_)
             ac = np.where(bc != b_, _best_first_angle(v, "Z", bc), a_)
             ac = _limit(joint, "X", ac)
-            d = rot.qaxis(rot.qmul_axis(rot.axis_quat("Z", bc), "X", ac), 1)
+            d = rot.qrot(rot.qmul(rot.axis_quat("Z", bc), rot.axis_quat("X", ac)), _Y)
             err = rot.vdot(d, v)
             if best is None:
                 best = (ac, bc, err)
@@ -447,7 +447,7 @@ class _Solver:
         joint = self.rig.joints[j]
         pf = self.parent_frame(j, w_parent)
         pf_inv = rot.qconj(pf)
-        P = rot.qmul(pf_inv, w_des)
+        P = self.local_from_world(j, w_parent, w_des)
         v_local = rot.qrot(pf_inv, d_des)
         e = _project(P, joint, v_local, limits_3dof)
         q = rot.qfrom_euler(e, joint.rotation_order)
@@ -464,7 +464,16 @@ class _Solver:
         else:
             pf = rot._qmul(w_parent_c, tuple(self.c[j][k] for k in range(4)))
         pf_inv = (pf[0], -pf[1], -pf[2], -pf[3])
-        P = np.stack(rot._qmul(pf_inv, rot._comps(w_des)), axis=-1)
+        # P = local_from_world(j, w_parent, w_des), in its association
+        if w_parent_c is None:
+            r = self.rest_q[j]
+            P = rot._qmul((r[0], -r[1], -r[2], -r[3]), rot._comps(w_des))
+        else:
+            c = self.c[j]
+            wp = w_parent_c
+            P = rot._qmul((c[0], -c[1], -c[2], -c[3]),
+                          rot._qmul((wp[0], -wp[1], -wp[2], -wp[3]), rot._comps(w_des)))
+        P = np.stack(P, axis=-1)
         # qrot(pf_inv, d) = d + w t + u x t, t = 2 u x d
         d = rot._comps(d_des)
         u = pf_inv[1:]
@@ -494,7 +503,7 @@ class _Solver:
                 heads[j] = heads[p] + offs[k]
                 k += 1
         heads = np.ascontiguousarray(heads.transpose(1, 0, 2))
-        tails = heads + rot.qaxis(world_q, 1) * self.rig.lengths[None, :, None]
+        tails = heads + rot.qrot(world_q, _Y[None, None] * self.rig.lengths[None, :, None])
         return heads, tails
 
     def fk_update(self, heads: np.ndarray, tails: np.ndarray, world_q: np.ndarray,
@@ -509,7 +518,7 @@ class _Solver:
                 dirty.add(j)
                 heads[:, j] = heads[:, p] + rot.qrot(world_q[:, p], self.local_offsets[j])
         for j in sorted(dirty):
-            tails[:, j] = heads[:, j] + rot.qaxis(world_q[:, j], 1) * self.rig.lengths[j]
+            tails[:, j] = heads[:, j] + rot.qrot(world_q[:, j], _Y * self.rig.lengths[j])
         return heads, tails
 
 
@@ -560,8 +569,8 @@ def _desired_frames(src: SourceSkeleton, rig: Rig, solver: _Solver) -> np.ndarra
     reference_frames(src, rig)  # (F,16,4), kept on src with its components
     w_ref_c = src._ref_cache[2]
     # swing the reference onto the exact direction (component-major, same values as
-    # qmul(qbetween(qaxis(w_ref, 1), d_src), w_ref))
-    y_ref = rot._qaxis(w_ref_c, 1)
+    # qmul(qbetween(qrot(w_ref, Y), d_src), w_ref))
+    y_ref = rot._qrot(w_ref_c, (0.0, 1.0, 0.0))
     w_des = np.stack(rot._qmul(rot._qbetween(y_ref, rot._comps(d_src)), w_ref_c), axis=-1)
     # twist rules
     h = src.heads
@@ -575,7 +584,7 @@ def _desired_frames(src: SourceSkeleton, rig: Rig, solver: _Solver) -> np.ndarra
     for upper, lower in _HINGE_PARENT.items():
         ku, kl = i[upper], i[lower]
         u, f = d_src[:, ku], d_src[:, kl]
-        x_ref = rot.qaxis(w_des[:, ku], 0)
+        x_ref = rot.qrot(w_des[:, ku], _X)
         hint = _plane_normal(u, f, x_ref)
         if upper.endswith("Thigh"):
             # a straight leg takes its twist from the plane of shin and foot (toe direction)
@@ -637,9 +646,8 @@ def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
             offset = -float(np.percentile(sole[contacts], 20))
         else:
             offset = -float(np.percentile(sole.min(axis=1), 5))
-        shift = np.array([0.0, offset, 0.0])
-        root = root + shift
-        heads, tails = heads + shift, tails + shift  # == fk(root + shift): a rigid shift
+        root = root + np.array([0.0, offset, 0.0])
+        heads, tails = solver.fk(root, world_q)
 
     if opts.ik_legs:
         world_q, euler_app, local_q = _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads,
@@ -686,9 +694,7 @@ def _lift_root(solver, rig, root, world_q, heads, tails, frame_time):
     lift = np.lib.stride_tricks.sliding_window_view(padded, 2 * w + 1).mean(axis=1)
     root = root.copy()
     root[:, 1] += lift
-    heads, tails = heads.copy(), tails.copy()  # == fk(root, world_q): a per-frame vertical shift
-    heads[:, :, 1] += lift[:, None]
-    tails[:, :, 1] += lift[:, None]
+    heads, tails = solver.fk(root, world_q)
     return root, heads, tails
 
 
@@ -727,7 +733,8 @@ def _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads, tails, contac
             e = _project(rot.qmul(pf_inv, w), rig.joints[_j], None, True)
             return rot.qmul(pf, rot.qfrom_euler(e, rig.joints[_j].rotation_order))
 
-        clamp_c = _clamp_3dof_components(rig.joints[kt], pf) if opts.limits else None
+        clamp_c = _clamp_3dof_components(rig.joints[kt], world_q[active, rig.parents[kt]],
+                                         solver.c[kt], pf) if opts.limits else None
 
         w_new, th_new = ik_mod.ccd_two_bone(heads[active, kt], wt, solver.c[ks], theta,
                                             rig.lengths[kt], rig.lengths[ks], goal[active],
@@ -736,7 +743,8 @@ def _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads, tails, contac
                                             clamp_upper_components=clamp_c)
         foot_world = world_q[active, kf]  # keep the foot's world orientation
         # thigh (3 DOF): exact
-        e = _project(rot.qmul(pf_inv, w_new), rig.joints[kt], None, opts.limits)  # 3 DOF: limits only
+        P = solver.local_from_world(kt, world_q[active, rig.parents[kt]], w_new)
+        e = _project(P, rig.joints[kt], None, opts.limits)  # 3 DOF: limits only
         euler_app[active, kt] = e
         q_t = rot.qfrom_euler(e, rig.joints[kt].rotation_order)
         w_t = rot.qmul(pf, q_t)
@@ -751,26 +759,28 @@ def _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads, tails, contac
         local_q[active, ks] = q_s
         world_q[active, ks] = w_s
         # foot: re-solve to the old world frame
-        d = rot.qaxis(foot_world, 1)
+        d = rot.qrot(foot_world, _Y)
         e, q, wq = solver.solve_joint(kf, w_s, foot_world, d)
         euler_app[active, kf], local_q[active, kf], world_q[active, kf] = e, q, wq
     return world_q, euler_app, local_q
 
 
-def _clamp_3dof_components(joint, pf: np.ndarray):
+def _clamp_3dof_components(joint, w_parent: np.ndarray, c: np.ndarray, pf: np.ndarray):
     """The leg IK's thigh clamp ``W -> pf * Q(limited euler(pf^-1 W))`` on component tuples (see
     ik.ccd_two_bone), the same operations as ``_project(..., limits_3dof=True)`` for a 3-DOF
     joint with limits; None for any other joint (the caller then uses the array version)."""
     if len(joint.dof) != 3 or not joint.limits:
         return None
     order = joint.rotation_order
-    pf_c = ik_mod._comps(pf)
-    pf_inv_c = ik_mod._comps(rot.qconj(pf))
+    pf_c = ik_mod._comps(pf)  # pf = W_parent C, as world_from_local computes it
+    wp_inv_c = ik_mod._comps(rot.qconj(w_parent))
+    c_inv = tuple(rot.qconj(c)[k] for k in range(4))
     bounds = [(k, np.radians(joint.limits[a][0]), np.radians(joint.limits[a][1]))
               for k, a in enumerate(order) if a in joint.limits]
 
     def clamp(w):
-        P = ik_mod._qnormalize(ik_mod._qmul(pf_inv_c, w))
+        # local_from_world: C^-1 (W_parent^-1 W), in that association
+        P = ik_mod._qnormalize(ik_mod._qmul(c_inv, ik_mod._qmul(wp_inv_c, w)))
         e = list(rot.euler_from_components(*P, order))
         alt = [_wrap(e[0] + np.pi), _wrap(np.pi - e[1]), _wrap(e[2] + np.pi)]
         pick = (np.abs(alt[0]) + np.abs(alt[1]) + np.abs(alt[2])) < \
@@ -837,7 +847,7 @@ def _arm_ik(solver, rig, root, world_q, euler_app, local_q, heads, src, scale):
         euler_app[:, kf] = ef
         local_q[:, kf] = rot.qfrom_euler(ef, order)
         world_q[:, kf] = solver.world_from_local(kf, world_q[:, ku], local_q[:, kf])
-        d = rot.qaxis(hand_world, 1)
+        d = rot.qrot(hand_world, _Y)
         e, q, wq = solver.solve_joint(kh, world_q[:, kf], hand_world, d)
         euler_app[:, kh], local_q[:, kh], world_q[:, kh] = e, q, wq
     return world_q, euler_app, local_q

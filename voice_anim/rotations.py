@@ -413,6 +413,10 @@ def _vsub(a, b):
     return tuple(x - y for x, y in zip(a, b))
 
 
+def _vadd(a, b):
+    return tuple(x + y for x, y in zip(a, b))
+
+
 def _vadd_scaled(a, s, b):
     return tuple(x + s * y for x, y in zip(a, b))
 
@@ -485,3 +489,11 @@ def _qbetween(u, v):
         for k in range(3):
             q[1 + k][opposite] = perp[:, k]
     return _qnormalize(tuple(q))
+
+
+def _qrot(q, v):
+    """rotations.qrot on components; ``v`` may hold scalars (a constant vector)."""
+    w, u = q[0], q[1:]
+    t = tuple(2.0 * c for c in _cross(u, v))
+    ut = _cross(u, t)
+    return tuple(v[k] + w * t[k] + ut[k] for k in range(3))

@@ -144,7 +144,11 @@ def _our_menu_entries(bpy) -> list[str]:
         cls = getattr(bpy.types, name)
         if isinstance(cls, type) and issubclass(cls, (bpy.types.Menu, bpy.types.Header, bpy.types.Panel)) \
                 and hasattr(cls, "_dyn_ui_initialize"):
-            for fn in cls._dyn_ui_initialize():
+            try:
+                funcs = cls._dyn_ui_initialize()
+            except AttributeError:  # base classes without a draw()
+                continue
+            for fn in funcs:
                 if "voice_anim" in getattr(fn, "__module__", ""):
                     found.append(f"{name}:{fn.__name__}")
     return found

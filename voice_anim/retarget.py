@@ -487,24 +487,29 @@ class _Solver:
 
     def fk(self, root_pos: np.ndarray, world_q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Heads and tails (F,16,3) from root positions and world bone frames."""
-        F = world_q.shape[0]
         J = len(self.rig.names)
         parents = self.rig.parents
         child = np.flatnonzero(parents >= 0)
-        # every parent-rotated head offset in one call (joint-major), then the chain sums
-        offs = rot.qrot(world_q[:, parents[child]].transpose(1, 0, 2),
-                        self.local_offsets[child][:, None])  # (C,F,3)
-        heads = np.empty((J, F, 3))
+        # component-major (c, J, F): the same products as qrot on (F, J, 4) element for element
+        q = np.ascontiguousarray(np.asarray(world_q, float).transpose(2, 1, 0))  # (4, J, F)
+        off = self.local_offsets[child]
+        offs = rot._qrot(tuple(q[k][parents[child]] for k in range(4)),
+                         tuple(off[:, k:k + 1] for k in range(3)))  # 3 x (C, F)
+        root_c = np.asarray(root_pos, float)
+        heads = np.empty((3, J, q.shape[2]))
         k = 0
         for j, p in enumerate(parents):
             if p < 0:
-                heads[j] = root_pos
+                heads[:, j] = root_c.T
             else:
-                heads[j] = heads[p] + offs[k]
+                for a in range(3):
+                    heads[a, j] = heads[a, p] + offs[a][k]
                 k += 1
-        heads = np.ascontiguousarray(heads.transpose(1, 0, 2))
-        tails = heads + rot.qrot(world_q, _Y[None, None] * self.rig.lengths[None, :, None])
-        return heads, tails
+        bone = _Y[None] * self.rig.lengths[:, None]  # (J, 3), as _Y * lengths
+        rotated = rot._qrot(tuple(q[k] for k in range(4)), tuple(bone[:, a:a + 1] for a in range(3)))
+        tails = np.stack([heads[a] + rotated[a] for a in range(3)], axis=-1).transpose(1, 0, 2)
+        heads = heads.transpose(2, 1, 0)
+        return np.ascontiguousarray(heads), np.ascontiguousarray(tails)
 
     def fk_update(self, heads: np.ndarray, tails: np.ndarray, world_q: np.ndarray,
                   changed) -> tuple[np.ndarray, np.ndarray]:

@@ -485,18 +485,13 @@ class _Solver:
         w_c = rot._qmul(pf, rot._comps(q))
         return e, q, np.stack(w_c, axis=-1), w_c
 
-    def fk(self, root_pos: np.ndarray, world_q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Heads and tails (F,16,3) from root positions and world bone frames."""
-        J = len(self.rig.names)
+    def fk(self, root_pos: np.ndarray, world_q: np.ndarray, parts=None) -> tuple[np.ndarray, np.ndarray]:
+        """Heads and tails (F,16,3) from root positions and world bone frames. ``parts``: the
+        :meth:`fk_parts` of these ``world_q``, when the caller has them (a root-only change)."""
+        offs, rotated = parts if parts is not None else self.fk_parts(world_q)
         parents = self.rig.parents
-        child = np.flatnonzero(parents >= 0)
-        # component-major (c, J, F): the same products as qrot on (F, J, 4) element for element
-        q = np.ascontiguousarray(np.asarray(world_q, float).transpose(2, 1, 0))  # (4, J, F)
-        off = self.local_offsets[child]
-        offs = rot._qrot(tuple(q[k][parents[child]] for k in range(4)),
-                         tuple(off[:, k:k + 1] for k in range(3)))  # 3 x (C, F)
         root_c = np.asarray(root_pos, float)
-        heads = np.empty((3, J, q.shape[2]))
+        heads = np.empty((3, len(parents), rotated[0].shape[1]))
         k = 0
         for j, p in enumerate(parents):
             if p < 0:
@@ -505,11 +500,22 @@ class _Solver:
                 for a in range(3):
                     heads[a, j] = heads[a, p] + offs[a][k]
                 k += 1
-        bone = _Y[None] * self.rig.lengths[:, None]  # (J, 3), as _Y * lengths
-        rotated = rot._qrot(tuple(q[k] for k in range(4)), tuple(bone[:, a:a + 1] for a in range(3)))
         tails = np.stack([heads[a] + rotated[a] for a in range(3)], axis=-1).transpose(1, 0, 2)
         heads = heads.transpose(2, 1, 0)
         return np.ascontiguousarray(heads), np.ascontiguousarray(tails)
+
+    def fk_parts(self, world_q: np.ndarray):
+        """The root-independent part of :meth:`fk`: parent-rotated head offsets and rotated bone
+        vectors, component-major (the same products as qrot on (F, J, 4), element for element)."""
+        parents = self.rig.parents
+        child = np.flatnonzero(parents >= 0)
+        q = np.ascontiguousarray(np.asarray(world_q, float).transpose(2, 1, 0))  # (4, J, F)
+        off = self.local_offsets[child]
+        offs = rot._qrot(tuple(q[k][parents[child]] for k in range(4)),
+                         tuple(off[:, k:k + 1] for k in range(3)))  # 3 x (C, F)
+        bone = _Y[None] * self.rig.lengths[:, None]  # (J, 3), as _Y * lengths
+        rotated = rot._qrot(tuple(q[k] for k in range(4)), tuple(bone[:, a:a + 1] for a in range(3)))
+        return offs, rotated
 
     def fk_update(self, heads: np.ndarray, tails: np.ndarray, world_q: np.ndarray,
                   changed) -> tuple[np.ndarray, np.ndarray]:
@@ -638,7 +644,8 @@ def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
     # root translation, scaled; ground alignment after contacts are known
     hip_src = src.heads[:, rig.index("Hip")]
     root = hip_src * scale
-    heads, tails = solver.fk(root, world_q)
+    fk_parts = solver.fk_parts(world_q)
+    heads, tails = solver.fk(root, world_q, fk_parts)
 
     # contacts on the source ankles
     feet = [rig.index("Left_Foot"), rig.index("Right_Foot")]
@@ -652,7 +659,7 @@ def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
         else:
             offset = -float(np.percentile(sole.min(axis=1), 5))
         root = root + np.array([0.0, offset, 0.0])
-        heads, tails = solver.fk(root, world_q)
+        heads, tails = solver.fk(root, world_q, fk_parts)  # same frames, shifted root
 
     if opts.ik_legs:
         world_q, euler_app, local_q = _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads,

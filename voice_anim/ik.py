@@ -17,7 +17,7 @@ import numpy as np
 
 from . import rotations as rot
 from .rotations import (_comps, _cross, _qaxis, _qbetween, _qmul, _qmul_axis_x,  # noqa: F401
-                        _qnormalize, _qrot, _vadd, _vadd_scaled, _vdot, _vnorm, _vsub)
+                        _qnormalize, _qrot, _qrot_x, _qrot_y, _vadd, _vadd_scaled, _vdot, _vnorm, _vsub)
 
 __all__ = ["ccd_two_bone", "two_bone_end"]
 
@@ -53,17 +53,17 @@ def ccd_two_bone(root, w_upper, c_quat, theta, len_upper, len_lower, goal,
     G = _comps(np.asarray(goal, float))
     lo, hi = limits
     goal_root = _vsub(G, R)
-    y_up = tuple(float(x) for x in _Y * len_upper)  # the bone vectors, as two_bone_end has them
-    y_low = tuple(float(x) for x in _Y * len_lower)
+    y_up = float(len_upper)  # the bone vectors (0, L, 0), as two_bone_end has them
+    y_low = float(len_lower)
     for _ in range(iterations):
         # the knee and the hinge frame depend on the upper bone only: once per iteration
         w_uc = _qmul(W, C)
-        knee = _vadd(R, _qrot(W, y_up))
-        end = _vadd(knee, _qrot(_qmul_axis_x(w_uc, theta), y_low))
+        knee = _vadd(R, _qrot_y(W, y_up))
+        end = _vadd(knee, _qrot_y(_qmul_axis_x(w_uc, theta), y_low))
         if np.max(_vnorm(_vsub(end, G)), initial=0.0) < tol:
             break
         # 1) hinge about its axis
-        axis = _qrot(w_uc, (1.0, 0.0, 0.0))
+        axis = _qrot_x(w_uc)
         u = _vsub(end, knee)
         g = _vsub(G, knee)
         du, dg = _vdot(u, axis), _vdot(g, axis)
@@ -72,7 +72,7 @@ def ccd_two_bone(root, w_upper, c_quat, theta, len_upper, len_lower, goal,
         phi = np.arctan2(_vdot(axis, _cross(u_p, g_p)), _vdot(u_p, g_p))
         theta = np.clip(theta + phi, lo, hi)
         # 2) upper bone: shortest arc from the current end direction to the goal direction
-        end = _vadd(knee, _qrot(_qmul_axis_x(w_uc, theta), y_low))
+        end = _vadd(knee, _qrot_y(_qmul_axis_x(w_uc, theta), y_low))
         q = _qbetween(_vsub(end, R), goal_root)
         W = _qnormalize(_qmul(q, W))
         if clamp_upper_components is not None:

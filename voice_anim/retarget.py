@@ -513,8 +513,7 @@ class _Solver:
         off = self.local_offsets[child]
         offs = rot._qrot(tuple(q[k][parents[child]] for k in range(4)),
                          tuple(off[:, k:k + 1] for k in range(3)))  # 3 x (C, F)
-        bone = _Y[None] * self.rig.lengths[:, None]  # (J, 3), as _Y * lengths
-        rotated = rot._qrot(tuple(q[k] for k in range(4)), tuple(bone[:, a:a + 1] for a in range(3)))
+        rotated = rot._qrot_y(tuple(q[k] for k in range(4)), self.rig.lengths[:, None])  # (0, L, 0)
         return offs, rotated
 
     def fk_update(self, heads: np.ndarray, tails: np.ndarray, world_q: np.ndarray,
@@ -581,7 +580,7 @@ def _desired_frames(src: SourceSkeleton, rig: Rig, solver: _Solver) -> np.ndarra
     w_ref_c = src._ref_cache[2]
     # swing the reference onto the exact direction (component-major, same values as
     # qmul(qbetween(qrot(w_ref, Y), d_src), w_ref))
-    y_ref = rot._qrot(w_ref_c, (0.0, 1.0, 0.0))
+    y_ref = rot._qrot_y(w_ref_c, 1.0)
     w_des = np.stack(rot._qmul(rot._qbetween(y_ref, rot._comps(d_src)), w_ref_c), axis=-1)
     # twist rules
     h = src.heads

@@ -497,3 +497,20 @@ def _qrot(q, v):
     t = tuple(2.0 * c for c in _cross(u, v))
     ut = _cross(u, t)
     return tuple(v[k] + w * t[k] + ut[k] for k in range(3))
+
+
+def _qrot_y(q, length):
+    """``_qrot(q, (0, length, 0))`` with the products by the zero components left out (each was
+    an exact +-0 that leaves the sums unchanged): the same values, half the operations."""
+    w, x, y, z = q
+    t0 = 2.0 * -(z * length)
+    t2 = 2.0 * (x * length)
+    return (w * t0 + y * t2, length + (z * t0 - x * t2), w * t2 - y * t0)
+
+
+def _qrot_x(q):
+    """``_qrot(q, (1, 0, 0))`` likewise (see :func:`_qrot_y`)."""
+    w, x, y, z = q
+    t1 = 2.0 * z
+    t2 = 2.0 * -y
+    return (1.0 + (y * t2 - z * t1), w * t1 - x * t2, w * t2 + x * t1)

@@ -243,6 +243,7 @@ class SegmentedRecognizer:
 
     def reset(self) -> None:
         self._buffer = []
+        self._rng = np.random.default_rng(1234)   # same dither per utterance: reproducible
         if self._utt_open and (not self.engine.batch or getattr(self.engine, "_live", False)):
             try:
                 self.engine.finish()
@@ -474,7 +475,7 @@ class PocketsphinxEngine(_Engine):
             return said, command, 0.0, "command covers too little of the speech"
         if support >= 0.5:
             return said, command, support, ""
-        if n_content >= 2 and support >= 0.15 or support >= 0.49 * 0.6:
+        if n_content >= 2 and support >= 0.2 or support >= 0.49 * 0.6:
             # long commands are rarely produced by chance; partial support is enough
             return said, command, 0.5 + support / 2, ""
         return said, command, support, "garbage"

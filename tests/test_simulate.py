@@ -400,3 +400,57 @@ def test_cli_bake_writes_a_new_file_and_never_the_input(blender, addon, tmp_path
     frames, loc = importlib.import_module(f"{addon}.operators.simulate").read_fcurves(
         obj, "location", 3)
     assert len(frames) == 40 and loc[-1, 0] > loc[0, 0] + 1.0
+
+
+def _stance_foot_speed(bpy, obj, frames, fps):
+    """Median horizontal speed of the lower foot (the stance foot) and of the root, m/s."""
+    scene = bpy.context.scene
+    feet, roots = [], []
+    for frame in frames:
+        scene.frame_set(frame)
+        mw = obj.matrix_world
+        feet.append([tuple(mw @ obj.pose.bones[b].tail) for b in ("Left_Foot", "Right_Foot")])
+        roots.append(tuple(obj.matrix_world.translation))
+    feet, roots = np.array(feet), np.array(roots)
+    foot_speed = np.linalg.norm(np.diff(feet[:, :, :2], axis=0), axis=2) * fps
+    root_speed = np.linalg.norm(np.diff(roots[:, :2], axis=0), axis=1) * fps
+    lower = np.argmin(feet[:-1, :, 2], axis=1)
+    stance = foot_speed[np.arange(len(foot_speed)), lower]
+    walking = root_speed > 0.3
+    return float(np.median(stance[walking])), float(np.median(root_speed[walking]))
+
+
+def test_library_walk_is_stride_matched_no_foot_sliding(blender, addon):
+    """The built-in CMU walk, in place on an NLA strip scaled to the root speed: the stance foot
+    stays planted (measured on the evaluated armature), unlike the same clip at its own rate."""
+    bpy = blender
+    sim_mod = _mod(addon, "simulate")
+    scene = bpy.context.scene
+    for obj in list(bpy.data.objects):
+        bpy.data.objects.remove(obj)
+    make_target(bpy, "Far", (8.0, 0.0))
+    assert bpy.ops.voiceanim.add_character(name="Stroller") == {'FINISHED'}
+    hero = bpy.context.view_layer.objects.active
+    hero.voice_anim.nav.is_character = True
+    hero.location, hero.rotation_euler = (-6.0, 0.0, 0.0), (0.0, 0.0, math.pi / 2)
+    hero.voice_anim.nav.goal = "Far"
+    nav = scene.voice_anim.nav
+    nav.auto_extent = False
+    nav.grid_origin, nav.grid_width, nav.grid_height, nav.cell_size = (-8.0, -4.0), 81, 33, 0.25
+    nav.walk_speed = 0.8          # well below the clip's own root speed
+    scene.frame_start, scene.frame_end = 1, 120
+    assert bpy.ops.voiceanim.bake_simulation() == {'FINISHED'}
+    strips = [s for t in hero.animation_data.nla_tracks if t.name in sim_mod.TRACK_CLIPS
+              for s in t.strips]
+    walk = [s for s in strips if s.action.get(sim_mod.CLIP_TAG_PROP) == "walk"]
+    assert walk and walk[0].action.get("voice_anim_library") and walk[0].scale > 1.2
+    fps = scene.render.fps / scene.render.fps_base
+    frames = range(10, 110)
+    stance, root = _stance_foot_speed(bpy, hero, frames, fps)
+    assert root == pytest.approx(0.8, rel=0.05)
+    assert stance < 0.15 * root, (stance, root)
+    for strip in walk:                 # baseline: the same clip at its own rate slides
+        strip.scale = 1.0
+        strip.repeat = 10.0
+    unmatched, _ = _stance_foot_speed(bpy, hero, frames, fps)
+    assert unmatched > 3 * stance, (unmatched, stance)

@@ -151,3 +151,35 @@ def test_motion_from_pose_arrays_matches_the_clip():
     back = bvh.motion_from_pose_arrays(m.names, m.parents, heads, rot.qto_matrix(rest_q), pose,
                                        m.frame_time, locations=loc)
     assert np.allclose(back.world_positions(), m.world_positions(), atol=1e-6)
+
+
+def test_source_fk_equals_joint_by_joint():
+    """World transforms (batched by depth, component-major) == the plain per-joint FK."""
+    m = bvh.read_bvh(f"{MOCAP}/cmu/05_06.bvh")
+    wq, wp = m.world_transforms()
+    lq, lp = m.local_rotations(), m.local_positions()
+    rq, rp = np.empty_like(lq), np.empty_like(lp)
+    for i, p in enumerate(m.parents):
+        if p < 0:
+            rq[:, i], rp[:, i] = lq[:, i], lp[:, i]
+        else:
+            rq[:, i] = rot.qmul(rq[:, p], lq[:, i])
+            rp[:, i] = rp[:, p] + rot.qrot(rq[:, p], lp[:, i])
+    assert np.array_equal(wq, rq) and np.array_equal(wp, rp)
+
+
+def test_frame_parsing_fast_paths_agree_with_python_floats():
+    """The C readers (np.loadtxt rows, np.fromstring block) give Python float() values, and
+    anything irregular falls through to the exact path and its error messages."""
+    text = open(f"{MOCAP}/cmu/09_03.bvh").read()
+    m = bvh.read_bvh(text)
+    rows = text[text.index("Frame Time"):].splitlines()[1:]
+    exact = np.array([[float(t) for t in ln.split()] for ln in rows if ln.strip()])
+    assert np.array_equal(m.channel_data, exact)
+    assert np.array_equal(bvh._fast_floats("\n".join(rows)).reshape(exact.shape), exact)
+    assert bvh._fast_table(["1 2 #3"], 3) is None and bvh._fast_floats("1 2 #3") is None
+    assert bvh._fast_table(["1 2", "3 4 5 6"], 3) is None
+    head = text[:text.index("Frame Time")] + "Frame Time: 0.0083333\n"
+    n = m.channel_data.shape[1]
+    with pytest.raises(bvh.BVHError, match="not a number"):
+        bvh.read_bvh(head + " ".join(["0"] * (n - 1)) + " #1\n")

@@ -247,3 +247,64 @@ def test_joint_limits_hold_as_blender_decomposes_them():
             if axis in joint.limits:
                 lo, hi = np.radians(joint.limits[axis])
                 assert e[:, k].min() >= lo - 1e-3 and e[:, k].max() <= hi + 1e-3, (joint.name, axis)
+
+
+def test_fast_rotation_paths_equal_the_array_functions():
+    """The component-major helpers the solver and the IK run on give the values of the array
+    functions in rotations.py element for element (the speed work must not change results)."""
+    rng = np.random.default_rng(7)
+    q = rot.qnormalize(rng.normal(size=(500, 4)))
+    p = rot.qnormalize(rng.normal(size=(500, 4)))
+    v = rng.normal(size=(500, 3))
+    u = rng.normal(size=(500, 3))
+    c = lambda a: rot._comps(a)  # noqa: E731
+    same = lambda comps, arr: np.array_equal(np.stack(comps, axis=-1), arr)  # noqa: E731
+    assert same(rot._qmul(c(q), c(p)), rot.qmul(q, p))
+    assert same(rot._qrot(c(q), c(v)), rot.qrot(q, v))
+    assert same(rot._qrot_y(c(q), 0.37), rot.qrot(q, np.array([0.0, 0.37, 0.0])))
+    assert same(rot._qrot_x(c(q)), rot.qrot(q, np.array([1.0, 0.0, 0.0])))
+    assert same(rot._qbetween(c(u), c(v)), rot.qbetween(u, v))
+    assert same(rot._qnormalize(c(q * 3.0)), rot.qnormalize(q * 3.0))
+    assert same(rot._qmul_axis_x(c(q), v[:, 0]), rot.qmul(q, rot.axis_quat("X", v[:, 0])))
+    for order in ("XYZ", "ZXY", "YZX"):
+        assert np.array_equal(rot.qto_euler(q, order), rot.matrix_to_euler(rot.qto_matrix(q), order))
+        assert np.array_equal(rot.qfrom_euler(v, order), rot.qmul(rot.axis_quat(order[2], v[:, 2]), rot.qmul(
+            rot.axis_quat(order[1], v[:, 1]), rot.axis_quat(order[0], v[:, 0]))))
+    assert np.array_equal(rot.vnorm(v), np.linalg.norm(v, axis=-1))
+    assert np.array_equal(rot.vdot(u, v), np.sum(u * v, axis=-1))
+
+
+def test_rig_fk_equals_joint_by_joint(walk):
+    _, r = walk
+    solver = rt._Solver(RIG)
+    heads, tails = solver.fk(r.root_translation, r.world_rotations)
+    ref = np.empty_like(heads)
+    for j, p in enumerate(RIG.parents):
+        ref[:, j] = r.root_translation if p < 0 else \
+            ref[:, p] + rot.qrot(r.world_rotations[:, p], solver.local_offsets[j])
+    ref_tails = ref + rot.qrot(r.world_rotations, np.array([0.0, 1.0, 0.0]) * RIG.lengths[None, :, None])
+    assert np.array_equal(heads, ref) and np.array_equal(tails, ref_tails)
+    assert np.allclose(heads, r.world_positions, atol=1e-9)
+
+
+def test_component_ccd_equals_array_ccd(walk):
+    """ccd_two_bone with the component clamp == with the array clamp (old interface)."""
+    from voice_anim import ik
+    _, r = walk
+    solver = rt._Solver(RIG)
+    kt, ks, kf = (RIG.index(n) for n in ("Left_Thigh", "Left_Shin", "Left_Foot"))
+    wq, heads = r.world_rotations, r.world_positions
+    parent = wq[:, RIG.parents[kt]]
+    pf = solver.parent_frame(kt, parent)
+    goal = heads[:, kf] + np.array([0.03, 0.05, -0.02])
+    theta = r.euler[:, ks, 0]
+
+    def clamp(w):
+        e = rt._project(solver.local_from_world(kt, parent, w), RIG.joints[kt], None, True)
+        return solver.world_from_local(kt, parent, rot.qfrom_euler(e, RIG.joints[kt].rotation_order))
+
+    args = (heads[:, kt], wq[:, kt], solver.c[ks], theta, RIG.lengths[kt], RIG.lengths[ks], goal)
+    w1, t1 = ik.ccd_two_bone(*args, clamp_upper=clamp)
+    w2, t2 = ik.ccd_two_bone(*args, clamp_upper_components=rt._clamp_3dof_components(
+        RIG.joints[kt], parent, solver.c[kt], pf))
+    assert np.array_equal(w1, w2) and np.array_equal(t1, t2)

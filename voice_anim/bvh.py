@@ -287,12 +287,10 @@ class Motion:
         names = list(names)
         parents = np.asarray(parents, dtype=np.int64)
         offsets = np.asarray(offsets, float).reshape(len(names), 3)
-        lq = rot.qcontinuous(np.asarray(local_quaternions, float).reshape(-1, len(names), 4))
-        F = lq.shape[0]
+        F = np.asarray(local_quaternions).reshape(-1, len(names), 4).shape[0]
         root_positions = np.asarray(root_positions, float).reshape(F, -1)
         applied = rot.bvh_channel_order_to_applied(rotation_channels)
-        eul = rot.qto_euler(lq, applied)  # (F, J, 3) in applied order
-        eul = np.degrees(rot.unwrap_euler(eul, applied, axis=0))[..., ::-1]  # listing order
+        eul = _continuous_euler_degrees(local_quaternions, len(names), applied)[..., ::-1]  # listing order
         joints, cols = [], []
         for i, name in enumerate(names):
             root = parents[i] < 0
@@ -309,6 +307,42 @@ class Motion:
             joints.append(BVHJoint(name, int(parents[i]), offsets[i].copy(), chans, es))
         data = np.concatenate(cols, axis=1) if cols else np.zeros((F, 0))
         return cls(joints, float(frame_time), data, path, [], dict(meta or {}))
+
+
+def _continuous_euler_degrees(local_quaternions, n_joints: int, applied: str) -> np.ndarray:
+    """(F, J, 3) degrees in ``applied`` order of ``rot.unwrap_euler(rot.qto_euler(
+    rot.qcontinuous(q), applied))``: the same operations on component-major (F, J) arrays."""
+    q = np.asarray(local_quaternions, float).reshape(-1, n_joints, 4)
+    c = [np.ascontiguousarray(q[..., k]) for k in range(4)]
+    F = q.shape[0]
+    if F >= 2:  # qcontinuous: hemisphere flips along the frames
+        dots = c[0][1:] * c[0][:-1]
+        for k in range(1, 4):
+            dots = dots + c[k][1:] * c[k][:-1]
+        flips = np.cumsum(dots < 0, axis=0) % 2
+        sign = np.concatenate([np.ones((1,) + flips.shape[1:]), 1.0 - 2.0 * flips], axis=0)
+        c = [x * sign for x in c]
+    # qto_euler: normalise, then the Euler decomposition
+    n = c[0] * c[0]
+    for k in range(1, 4):
+        n = n + c[k] * c[k]
+    n = np.sqrt(n)
+    d = np.where(n < 1e-12, 1.0, n)
+    e = list(rot.euler_from_components(*(x / d for x in c), applied))
+    if F >= 2:  # unwrap_euler with alternatives
+        def wrap(x):
+            return (x + np.pi) % (2 * np.pi) - np.pi
+
+        alt = [e[0] + np.pi, np.pi - e[1], e[2] + np.pi]
+        d_same = np.abs(wrap(e[0][1:] - e[0][:-1])) + np.abs(wrap(e[1][1:] - e[1][:-1])) + \
+            np.abs(wrap(e[2][1:] - e[2][:-1]))
+        d_flip = np.abs(wrap(alt[0][1:] - e[0][:-1])) + np.abs(wrap(alt[1][1:] - e[1][:-1])) + \
+            np.abs(wrap(alt[2][1:] - e[2][:-1]))
+        flipped = d_flip + 1e-6 < d_same
+        state = np.concatenate([np.zeros((1,) + flipped.shape[1:], bool),
+                                np.cumsum(flipped, axis=0) % 2 == 1], axis=0)
+        e = [np.unwrap(np.where(state, a, x), axis=0) for a, x in zip(alt, e)]
+    return np.degrees(np.stack(e, axis=-1))
 
 
 def motion_from_pose_arrays(names, parents, rest_heads, rest_rotations, pose_quaternions,

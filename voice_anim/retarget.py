@@ -675,9 +675,12 @@ def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
     # continuity
     local_q = rot.qcontinuous(local_q, axis=0)
     euler_xyz = np.empty_like(euler_app)
+    groups: dict[tuple, list[int]] = {}  # joints alike for unwrap_euler: one call per group
     for j, joint in enumerate(rig.joints):
-        e = rot.unwrap_euler(euler_app[:, j], joint.rotation_order, alternatives=len(joint.dof) == 3)
-        euler_xyz[:, j] = _to_xyz(e, joint.rotation_order)
+        groups.setdefault((joint.rotation_order, len(joint.dof) == 3), []).append(j)
+    for (order, alternatives), idx in groups.items():
+        e = rot.unwrap_euler(euler_app[:, idx], order, alternatives=alternatives)
+        euler_xyz[:, idx] = _to_xyz(e, order)
 
     res = RetargetResult(tuple(rig.names), float(m.frame_time), local_q, euler_xyz, root, heads,
                          contacts, mp, {}, warnings, world_q, tails, motion.path, src.rest_used,

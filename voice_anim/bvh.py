@@ -132,7 +132,7 @@ class Motion:
             axes = tuple(c[0] for c in joint.channels if c.endswith("rotation"))
             if cols:
                 groups.setdefault(axes, []).append((ji, cols))
-        data_t = self.channel_data.T
+        data_t = np.ascontiguousarray(self.channel_data.T)  # (C, F): channel rows contiguous
         for axes, members in groups.items():
             idx = np.array([m[0] for m in members])
             cols = np.array([m[1] for m in members])  # (G, n)
@@ -170,7 +170,7 @@ class Motion:
             axes = tuple(c[0] for c in joint.channels if c.endswith("rotation"))
             if cols:
                 groups.setdefault(axes, []).append((ji, cols))
-        data_t = self.channel_data.T
+        data_t = np.ascontiguousarray(self.channel_data.T)  # (C, F): channel rows contiguous
         for axes, members in groups.items():
             idx = np.array([m[0] for m in members])
             cols = np.array([m[1] for m in members])  # (G, n)

@@ -582,20 +582,33 @@ class SimulationSession:
         obj.rotation_euler = self._rotation(obj, heading)
 
     def _publish_overlay(self, states) -> None:
+        """Grid outline, cells a character centre may not enter (obstacles + safety border,
+        from the core's planning grid) and every character's current grid path."""
         from . import overlay
         if not overlay.enabled():
             return
-        grid = self.grid
-        xs, ys = scene_io.cell_centers(grid.origin, grid.width, grid.height, grid.cell_size)
-        heights = np.asarray(grid.heights)
-        blocked = np.argwhere(~np.asarray(grid.free))
-        points = np.column_stack([xs[blocked[:, 1]], ys[blocked[:, 0]],
-                                  heights[blocked[:, 0], blocked[:, 1]] + 0.02])
+        plan = getattr(self.sim, "plan", self.grid)
+        xs, ys = scene_io.cell_centers(plan.origin, plan.width, plan.height, plan.cell_size)
+        heights = np.asarray(plan.heights)
+        rows, cols = np.nonzero(~np.asarray(plan.free))
+        points = np.column_stack([xs[cols], ys[rows], heights[rows, cols] + 0.02])
         x0, x1, y0, y1 = xs[0], xs[-1], ys[0], ys[-1]
         z = float(heights.min()) if heights.size else 0.0
         corners = [(x0, y0, z), (x1, y0, z), (x1, y1, z), (x0, y1, z)]
         border = [c for i in range(4) for c in (corners[i], corners[(i + 1) % 4])]
-        overlay.publish(border=border, blocked=points)
+        lines = []
+        for number in range(1, len(self.character_names) + 1):
+            path = self.sim.path_of(number) if hasattr(self.sim, "path_of") else np.zeros((0, 2))
+            if len(path) < 2:
+                continue
+            col = np.clip(np.round((path[:, 0] - plan.origin[0]) / plan.cell_size).astype(int),
+                          0, plan.width - 1)
+            row = np.clip(np.round((path[:, 1] - plan.origin[1]) / plan.cell_size).astype(int),
+                          0, plan.height - 1)
+            pts = np.column_stack([path, heights[row, col] + 0.05])
+            lines.append(np.repeat(pts, 2, axis=0)[1:-1])
+        paths = np.concatenate(lines) if lines else np.zeros((0, 3))
+        overlay.publish(border=border, blocked=points, paths=paths)
 
     # -- finish / restore ---------------------------------------------------------------------
     def finish(self) -> str:
@@ -613,7 +626,11 @@ class SimulationSession:
             obj[CLIP_RATE_PROP] = 1.0
             write_fcurves(obj, action, f'["{CLIP_RATE_PROP}"]', frames,
                           np.array(record.rates), group="Clip")
-            if self.clips:
+            if self.clips and obj.type == 'ARMATURE' and ROOT_BONE in obj.pose.bones:
+                for keyword in set(record.clips) - set(self.clips):   # play clips: jump, wave...
+                    clip = in_place_clip(keyword, self.fps, obj)
+                    if clip is not None:
+                        self.clips[keyword] = clip
                 layout_clip_strips(obj, record, self.clips, self.fps)
         self.finished = True
         frames = sum(len(r.frames) for r in self.records.values())
@@ -716,7 +733,7 @@ def make_obstacle_cube(scene, location, size: float):
 
 
 MIN_TRAVEL_SPEED = 0.3   # m/s; a clip whose root moves slower is not stride-matched
-IN_PLACE_KEYWORDS = ("idle", "turn_left", "turn_right")
+IN_PLACE_KEYWORDS = ("idle", "turn_left", "turn_right")   # play clips (jump...) too, below
 MIN_RUN_FRAMES = 8   # shorter runs of a clip join their neighbour: no 2-frame flicker
 
 
@@ -768,7 +785,8 @@ def layout_clip_strips(obj, record: _Record, clips: dict, fps: float) -> None:
             continue
         # Stride matching: ground covered per frame = clip root motion played per frame.
         # Clips that barely travel (idle, turning on the spot, play clips) play at their own pace.
-        travels = clip.root_speed >= MIN_TRAVEL_SPEED and clip.keyword not in IN_PLACE_KEYWORDS
+        travels = (clip.root_speed >= MIN_TRAVEL_SPEED and clip.keyword in CLIP_KEYWORDS
+                   and clip.keyword not in IN_PLACE_KEYWORDS)
         rate = speed / clip.root_speed if travels else 1.0
         rate = min(max(rate, 0.1), 10.0)
         start = frames[first] - (BLEND_FRAMES / 2.0 if placed else 0.0)
@@ -922,7 +940,7 @@ class VOICEANIM_OT_simulate(bpy.types.Operator):
                 return self._finish(context)   # playback wrapped around: the run is done
             budget = context.scene.voice_anim.nav.time_budget_ms / 1000.0
             started = time.perf_counter()
-            next_frame = (session.last_frame or frame - 1) + 1
+            next_frame = frame if session.last_frame is None else session.last_frame + 1
             # Catch up frame by frame, but never past the budget: the rest waits for the next tick.
             while next_frame <= frame and time.perf_counter() - started < budget:
                 session.step_frame(context, next_frame)

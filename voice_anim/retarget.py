@@ -516,6 +516,29 @@ class _Solver:
         rotated = rot._qrot_y(tuple(q[k] for k in range(4)), self.rig.lengths[:, None])  # (0, L, 0)
         return offs, rotated
 
+    def fk_parts_update(self, parts, world_q: np.ndarray, changed):
+        """:meth:`fk_parts` of ``world_q`` from the parts of frames that differ only at the
+        ``changed`` joints: recomputes just their rows (the same products, element for element)."""
+        offs, rotated = parts
+        parents = self.rig.parents
+        child = np.flatnonzero(parents >= 0)
+        changed = np.array(sorted(set(int(j) for j in changed)))
+        rows = np.flatnonzero(np.isin(parents[child], changed))  # offsets rotated by a changed joint
+        q = np.asarray(world_q, float)
+        offs = tuple(a.copy() for a in offs)
+        rotated = tuple(a.copy() for a in rotated)
+        if len(rows):
+            qp = np.ascontiguousarray(q[:, parents[child[rows]]].transpose(2, 1, 0))  # (4, n, F)
+            off = self.local_offsets[child[rows]]
+            new = rot._qrot(tuple(qp[k] for k in range(4)), tuple(off[:, k:k + 1] for k in range(3)))
+            for a in range(3):
+                offs[a][rows] = new[a]
+        qc = np.ascontiguousarray(q[:, changed].transpose(2, 1, 0))
+        new = rot._qrot_y(tuple(qc[k] for k in range(4)), self.rig.lengths[changed][:, None])
+        for a in range(3):
+            rotated[a][changed] = new[a]
+        return offs, rotated
+
     def fk_update(self, heads: np.ndarray, tails: np.ndarray, world_q: np.ndarray,
                   changed) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`fk` after only the world frames of ``changed`` joints (and none of their
@@ -664,9 +687,11 @@ def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
         world_q, euler_app, local_q = _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads,
                                               tails, contacts, m.frame_time, opts)
         legs = [rig.index(f"{s}_{n}") for s in ("Left", "Right") for n in ("Thigh", "Shin", "Foot")]
-        heads, tails = solver.fk_update(heads, tails, world_q, legs)
+        fk_parts = solver.fk_parts_update(fk_parts, world_q, legs)
+        heads, tails = solver.fk(root, world_q, fk_parts)
     if opts.ground and opts.ik_legs:
-        root, heads, tails = _lift_root(solver, rig, root, world_q, heads, tails, m.frame_time)
+        root, heads, tails = _lift_root(solver, rig, root, world_q, heads, tails, m.frame_time,
+                                        fk_parts if opts.ik_legs else None)
     if opts.ik_arms:
         world_q, euler_app, local_q = _arm_ik(solver, rig, root, world_q, euler_app, local_q, heads,
                                               src, scale)
@@ -691,7 +716,7 @@ def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
     return res
 
 
-def _lift_root(solver, rig, root, world_q, heads, tails, frame_time):
+def _lift_root(solver, rig, root, world_q, heads, tails, frame_time, fk_parts=None):
     """Raise the hips where a foot still goes below the floor after IK (a straight leg cannot
     lift its own foot). The lift is a running max then a moving average over ~0.2 s, which never
     falls below the needed lift, so the hips rise smoothly."""
@@ -708,7 +733,7 @@ def _lift_root(solver, rig, root, world_q, heads, tails, frame_time):
     lift = np.lib.stride_tricks.sliding_window_view(padded, 2 * w + 1).mean(axis=1)
     root = root.copy()
     root[:, 1] += lift
-    heads, tails = solver.fk(root, world_q)
+    heads, tails = solver.fk(root, world_q, fk_parts)  # fk_parts: of these world_q, if given
     return root, heads, tails
 
 

@@ -53,13 +53,20 @@ def ccd_two_bone(root, w_upper, c_quat, theta, len_upper, len_lower, goal,
     G = _comps(np.asarray(goal, float))
     lo, hi = limits
     goal_root = _vsub(G, R)
+    goal_dir = rot._unit(goal_root)  # what qbetween makes of it, every iteration alike
     y_up = float(len_upper)  # the bone vectors (0, L, 0), as two_bone_end has them
     y_low = float(len_lower)
+
+    def half_cos_sin(t):
+        half = 0.5 * t
+        return np.cos(half), np.sin(half)
+
+    cs = half_cos_sin(theta)
     for _ in range(iterations):
         # the knee and the hinge frame depend on the upper bone only: once per iteration
         w_uc = _qmul(W, C)
         knee = _vadd(R, _qrot_y(W, y_up))
-        end = _vadd(knee, _qrot_y(_qmul_axis_x(w_uc, theta), y_low))
+        end = _vadd(knee, _qrot_y(_qmul_axis_x(w_uc, theta, cs), y_low))
         if np.max(_vnorm(_vsub(end, G)), initial=0.0) < tol:
             break
         # 1) hinge about its axis
@@ -71,9 +78,10 @@ def ccd_two_bone(root, w_upper, c_quat, theta, len_upper, len_lower, goal,
         g_p = tuple(gk - ak * dg for gk, ak in zip(g, axis))
         phi = np.arctan2(_vdot(axis, _cross(u_p, g_p)), _vdot(u_p, g_p))
         theta = np.clip(theta + phi, lo, hi)
+        cs = half_cos_sin(theta)  # also the next iteration's (theta only changes here)
         # 2) upper bone: shortest arc from the current end direction to the goal direction
-        end = _vadd(knee, _qrot_y(_qmul_axis_x(w_uc, theta), y_low))
-        q = _qbetween(_vsub(end, R), goal_root)
+        end = _vadd(knee, _qrot_y(_qmul_axis_x(w_uc, theta, cs), y_low))
+        q = _qbetween(_vsub(end, R), goal_root, goal_dir)
         W = _qnormalize(_qmul(q, W))
         if clamp_upper_components is not None:
             W = clamp_upper_components(W)

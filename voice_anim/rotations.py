@@ -447,10 +447,14 @@ def _qmul(a, b):
             aw * bz + ax * by - ay * bx + az * bw)
 
 
-def _qmul_axis_x(q, angle):
-    """``q * axis_quat('X', angle)`` (rotations.qmul_axis)."""
-    half = 0.5 * np.asarray(angle, float)
-    c, s = np.cos(half), np.sin(half)
+def _qmul_axis_x(q, angle, cos_sin=None):
+    """``q * axis_quat('X', angle)`` (rotations.qmul_axis); ``cos_sin``: the cosine and sine of
+    ``angle / 2`` when the caller has them."""
+    if cos_sin is None:
+        half = 0.5 * np.asarray(angle, float)
+        c, s = np.cos(half), np.sin(half)
+    else:
+        c, s = cos_sin
     w, x, y, z = q
     return (w * c - x * s, x * c + w * s, y * c + z * s, z * c - y * s)
 
@@ -470,11 +474,16 @@ def _qnormalize(q):
     return tuple(c / d for c in q)
 
 
-def _qbetween(u, v):
-    nu = np.maximum(_vnorm(u), 1e-12)
-    nv = np.maximum(_vnorm(v), 1e-12)
-    un = tuple(c / nu for c in u)
-    vn = tuple(c / nv for c in v)
+def _unit(v):
+    """``v / max(|v|, 1e-12)``, as qbetween normalises its arguments."""
+    n = np.maximum(_vnorm(v), 1e-12)
+    return tuple(c / n for c in v)
+
+
+def _qbetween(u, v, v_unit=None):
+    """qbetween on components; ``v_unit``: ``_unit(v)`` when the caller already has it."""
+    un = _unit(u)
+    vn = v_unit if v_unit is not None else _unit(v)
     d = _vdot(un, vn)
     c = _cross(un, vn)
     q = [1.0 + d, c[0], c[1], c[2]]

@@ -539,20 +539,6 @@ class _Solver:
             rotated[a][changed] = new[a]
         return offs, rotated
 
-    def fk_update(self, heads: np.ndarray, tails: np.ndarray, world_q: np.ndarray,
-                  changed) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`fk` after only the world frames of ``changed`` joints (and none of their
-        ancestors) moved: recomputes just those joints' subtrees, element for element as fk."""
-        parents = self.rig.parents
-        dirty = set(int(j) for j in changed)
-        heads, tails = heads.copy(), tails.copy()
-        for j, p in enumerate(parents):
-            if p >= 0 and int(p) in dirty:
-                dirty.add(j)
-                heads[:, j] = heads[:, p] + rot.qrot(world_q[:, p], self.local_offsets[j])
-        for j in sorted(dirty):
-            tails[:, j] = heads[:, j] + rot.qrot(world_q[:, j], _Y * self.rig.lengths[j])
-        return heads, tails
 
 
 def _bend_weight(a: np.ndarray, b: np.ndarray, full_deg: float = 15.0) -> np.ndarray:

@@ -134,7 +134,10 @@ def gather_targets(scene) -> dict[str, tuple[float, float]]:
         loc = obj.matrix_world.translation
         targets[obj.name] = (float(loc.x), float(loc.y))
     if targets and "target" not in targets:
-        targets["target"] = targets[sorted(targets)[0]]
+        # "go to the target": the empty called Target (any case, "Target.001" too), else the
+        # first target by name
+        named = sorted(n for n in targets if n.lower().split(".")[0] == "target")
+        targets["target"] = targets[named[0] if named else sorted(targets)[0]]
     return targets
 
 

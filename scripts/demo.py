@@ -28,7 +28,7 @@ def log(msg: str) -> None:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--frames", type=int, default=240, help="frames to bake")
+    parser.add_argument("--frames", type=int, default=300, help="frames to bake")
     parser.add_argument("--renders", type=int, default=4, help="number of frames to render")
     parser.add_argument("--out", default=str(OUT), help="output folder")
     args = parser.parse_args(argv)

@@ -20,13 +20,13 @@ MOCAP = Path(__file__).resolve().parent.parent.parent / "shared" / "mocap"
 SCRIPT = [
     (1, "select all"),
     (1, "go to the target"),
-    (50, "select character two"),
-    (50, "add an obstacle"),
-    (110, "select character three"),
-    (110, "run"),
-    (200, "select character one"),
-    (200, "stop"),
-    (215, "dance"),
+    (45, "select character two"),
+    (45, "add an obstacle"),
+    (90, "select character three"),
+    (90, "go to flag"),
+    (120, "run"),
+    (230, "select character one"),
+    (230, "dance"),
 ]
 
 
@@ -107,8 +107,8 @@ def add_camera_and_light(bpy):
     scene = bpy.context.scene
     cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
     scene.collection.objects.link(cam)
-    cam.location = (0.0, -19.0, 15.0)
-    cam.rotation_euler = (math.radians(52), 0.0, 0.0)
+    cam.location = (0.0, -21.5, 14.5)
+    cam.rotation_euler = (math.radians(56), 0.0, 0.0)
     scene.camera = cam
     sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", 'SUN'))
     sun.rotation_euler = (math.radians(40), math.radians(10), math.radians(30))
@@ -268,9 +268,27 @@ def retarget_sample(out: Path, log) -> list[str]:
     return lines
 
 
+def contact_sheet(shots: list[Path], plot: Path, path: Path) -> Path:
+    """Renders in a 2x2 grid on the left, the top-view plot on the right: one picture."""
+    from PIL import Image, ImageDraw
+
+    images = [Image.open(p).convert("RGB") for p in shots[:4]]
+    w, h = images[0].size
+    top = Image.open(plot).convert("RGB").resize((2 * h, 2 * h))
+    sheet = Image.new("RGB", (2 * w + 2 * h, 2 * h), (255, 255, 255))
+    draw = ImageDraw.Draw(sheet)
+    for k, (img, shot) in enumerate(zip(images, shots)):
+        x, y = (k % 2) * w, (k // 2) * h
+        sheet.paste(img, (x, y))
+        draw.text((x + 8, y + 6), shot.stem.replace("_", " "), fill=(255, 255, 255))
+    sheet.paste(top, (2 * w, 0))
+    sheet.save(path)
+    return path
+
+
 # --- the run ---------------------------------------------------------------------------------
 
-def run(bpy, out: Path, frames: int = 240, renders: int = 4, log=print) -> list[str]:
+def run(bpy, out: Path, frames: int = 300, renders: int = 4, log=print) -> list[str]:
     scene = bpy.context.scene
     scene.render.fps = 30
     scene.frame_start, scene.frame_end = 1, frames
@@ -279,16 +297,22 @@ def run(bpy, out: Path, frames: int = 240, renders: int = 4, log=print) -> list[
     ground = make_ground(bpy)
     add_camera_and_light(bpy)
     setup_render(bpy)
-    make_target(bpy, "Target", (2.5, 7.5))
+    make_target(bpy, "Target", (3.0, 3.5))
     make_target(bpy, "Flag", (-7.0, 6.0))
     make_box(bpy, "Crate", (-1.5, -1.0), (4.0, 1.0), angle=0.3)
     make_box(bpy, "Wall", (-5.0, 2.5), (1.0, 4.0))
 
     characters = []
     for i, x in enumerate((-6.0, -1.0, 3.5)):
-        scene.cursor.location = (x, -9.0, 0.0)
+        scene.cursor.location = (x, -7.5, 0.0)
         bpy.ops.voiceanim.add_character(name=f"Character {i + 1}")
-        characters.append(bpy.context.view_layer.objects.active)
+        character = bpy.context.view_layer.objects.active
+        characters.append(character)
+        colour = [(0.12, 0.31, 0.78, 1.0), (0.08, 0.59, 0.24, 1.0), (0.59, 0.16, 0.67, 1.0)][i]
+        for child in character.children:
+            if child.type == 'MESH':
+                child.data.materials.clear()
+                child.data.materials.append(_material(bpy, f"Character {i + 1}", colour))
     log(f"added {len(characters)} characters: {', '.join(c.name for c in characters)}")
 
     nav = scene.voice_anim.nav
@@ -317,4 +341,6 @@ def run(bpy, out: Path, frames: int = 240, renders: int = 4, log=print) -> list[
     step = max(1, frames // max(1, renders))
     shots = render_frames(bpy, out, list(range(1, frames + 1, step))[:renders])
     summary.append(f"rendered {len(shots)} frames into {out / 'frames'}")
+    if len(shots) >= 4:
+        summary.append(f"overview picture: {contact_sheet(shots, plot, out / 'overview.png')}")
     return summary

@@ -326,6 +326,7 @@ class SimulationSession:
         self.removed: dict[str, object] = {}         # obstacle name -> unlinked object
         self.history: list[tuple[str, str]] = []     # ('add'|'remove'|'core', obstacle name)
         self.clips: dict[str, ClipAction] = {}
+        self.replaced: list[str] = []                # earlier runs' root actions this one replaces
         self.last_frame: int | None = None
         self.fps = scene.render.fps / scene.render.fps_base
         self._geometry = None
@@ -423,7 +424,11 @@ class SimulationSession:
         """Give ``obj`` a new root action; park its previous one, never delete it."""
         anim = obj.animation_data or obj.animation_data_create()
         previous = anim.action
-        if previous is not None:
+        if previous is not None and previous.get("voice_anim_navigation"):
+            # The output of an earlier run: replaced, not parked (cancel puts it back; undo too).
+            anim.action = None
+            self.replaced.append(previous.name)
+        elif previous is not None:
             previous.use_fake_user = True
             obj.voice_anim.nav.previous_action = previous.name
             track = anim.nla_tracks.new()
@@ -632,11 +637,13 @@ class SimulationSession:
                     if clip is not None:
                         self.clips[keyword] = clip
                 layout_clip_strips(obj, record, self.clips, self.fps)
+        for name in self.replaced:
+            action = bpy.data.actions.get(name)
+            if action is not None and action.users == 0:
+                bpy.data.actions.remove(action)
+        self.replaced.clear()
         self.finished = True
-        frames = sum(len(r.frames) for r in self.records.values())
-        summary = (f"simulated {len(self.records)} character(s), {frames} character-frames; "
-                   + "; ".join(f"{n}: {self.scene.objects[n].voice_anim.nav.status or 'ok'}"
-                               for n in self.character_names if n in self.scene.objects))
+        summary = self.summary()
         scene_io.nav_settings(self.scene).last_report = summary[:1000]
         for name in self.removed:   # removed obstacles go for good once the run is kept
             obj = bpy.data.objects.get(name)
@@ -644,6 +651,21 @@ class SimulationSession:
                 bpy.data.objects.remove(obj)
         self.removed.clear()
         return summary
+
+    def summary(self) -> str:
+        """One line: how many characters and frames, and what each character ended up doing
+        (grouped by status when there are many)."""
+        frames = max((len(r.frames) for r in self.records.values()), default=0)
+        statuses = [(n, self.scene.objects[n].voice_anim.nav.status or "ok")
+                    for n in self.character_names if n in self.scene.objects]
+        if len(statuses) <= 4:
+            detail = "; ".join(f"{n}: {st}" for n, st in statuses)
+        else:
+            counts: dict[str, int] = {}
+            for _, st in statuses:
+                counts[st] = counts.get(st, 0) + 1
+            detail = "; ".join(f"{k} x{v}" for k, v in sorted(counts.items(), key=lambda kv: -kv[1]))
+        return f"simulated {len(statuses)} character(s) over {frames} frames; {detail}"
 
     def restore(self) -> None:
         """Cancel: put the scene back as ``begin`` found it."""

@@ -355,6 +355,14 @@ def test_bake_keeps_previous_keys_and_undo_of_commands(blender, addon):
     assert parked and parked[0].mute and parked[0].strips[0].action is previous
     frames, values = sim_mod.read_fcurves_of_action(previous, "location", 3)
     assert np.array_equal(frames, keys[0]) and np.array_equal(values, keys[1])
+    # a second bake replaces the first one's output; the user's action stays parked, once
+    first_output = walker.animation_data.action.name
+    assert bpy.ops.voiceanim.bake_simulation() == {'FINISHED'}
+    assert walker.animation_data.action.name != first_output
+    assert first_output not in bpy.data.actions
+    parked = [t for t in walker.animation_data.nla_tracks if t.name.startswith(sim_mod.TRACK_BEFORE)]
+    assert len(parked) == 1 and parked[0].strips[0].action is previous
+    assert walker.voice_anim.nav.previous_action == previous.name
     # ... and it comes back with one click
     for obj in bpy.context.selected_objects:
         obj.select_set(False)

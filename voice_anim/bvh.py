@@ -679,10 +679,21 @@ def _is_float(s: str) -> bool:
 
 # --------------------------------------------------------------------------- writing
 def _format_rows(data: np.ndarray, decimals: int = 6) -> str:
-    buf = io.StringIO()
-    if data.size:
-        np.savetxt(buf, np.round(data, decimals) + 0.0, fmt=f"%.{decimals}g", delimiter=" ")
-    return buf.getvalue()
+    # the text np.savetxt(fmt="%.{d}g", delimiter=" ") writes (it formats each row with
+    # ``row_fmt % tuple(row)``), from one whole-block format string: same text, ~20% faster
+    if not data.size:
+        return ""
+    data = np.asarray(data, dtype=float)
+    if data.ndim == 1:  # savetxt writes a 1-D array as one column
+        data = data[:, None]
+    n_rows, n_cols = data.shape
+    cell = f"%.{decimals}g"
+    data = np.round(data, decimals) + 0.0
+    # a column of one value throughout (a locked DOF: zeros) goes into the format as its text
+    const = (data == data[:1]).all(axis=0)
+    row_fmt = " ".join([(cell % data[0, k]).replace("%", "%%") if const[k] else cell
+                        for k in range(n_cols)]) + "\n"
+    return (row_fmt * n_rows) % tuple(data[:, ~const].ravel().tolist())
 
 
 def motion_to_text(motion: Motion, decimals: int = 6) -> str:

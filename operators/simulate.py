@@ -17,7 +17,17 @@
 
 Nothing keyed before a run is destroyed: a character's previous action is kept (fake user, and
 named in ``Object.voice_anim.nav.previous_action``) and parked on a muted NLA track; the run's keys
-go into a new action. Undo (the operators are REGISTER/UNDO) brings everything back too.
+go into a new action ("<name> Navigation"; a later run replaces it). Undo (the operators are
+REGISTER/UNDO) brings everything back too, and "Restore Action Before Run" un-parks it.
+
+Clips (armature characters with a "Hip" bone): for each clip keyword the session uses an action
+tagged ``action["voice_anim_clip"] = keyword`` (or named after the keyword), else it converts the
+built-in CMU library clip (``voice_anim/library``) once per file. It plays an in-place copy (the
+root bone's straight-line travel removed; its slope is the clip's root speed) as NLA strips on
+two alternating tracks with blend in/out, scaled so that the clip's root speed times the
+playback rate equals the character's ground speed (stride matching: the stance foot stays put).
+The keyed custom property ``["voice_anim_clip_rate"]`` records the core's per-frame clip rate.
+Empties and other objects get root keys only.
 
 ``VOICEANIM_OT_simulate`` drives a session from a window timer while the timeline plays
 (template operator_modal_timer: ESC/right-click cancels and restores, other events pass through,
@@ -1023,9 +1033,20 @@ classes = (VOICEANIM_OT_bake_simulation, VOICEANIM_OT_simulate,
 _register_classes, _unregister_classes = bpy.utils.register_classes_factory(classes)
 
 
+@bpy.app.handlers.persistent
+def _sync_overlay_on_load(_dummy=None):
+    """A file saved with the overlay on gets its draw handler back (and off when it was off)."""
+    from . import overlay
+    scene = getattr(bpy.context, "scene", None)
+    overlay.sync(bool(scene is not None and scene.voice_anim.nav.show_overlay))
+
+
 def register():
     _register_classes()
+    bpy.app.handlers.load_post.append(_sync_overlay_on_load)
 
 
 def unregister():
+    if _sync_overlay_on_load in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.remove(_sync_overlay_on_load)
     _unregister_classes()

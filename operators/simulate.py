@@ -931,7 +931,10 @@ class VOICEANIM_OT_simulate(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return not bpy.app.background and context.window is not None
+        if bpy.app.background or context.window is None:
+            cls.poll_message_set("Simulate runs live in a window; headless, use Bake Simulation")
+            return False
+        return True
 
     def invoke(self, context, event):
         return self.execute(context)

@@ -153,8 +153,14 @@ def test_bake_three_characters_ramp_obstacles_mid_run(blender, addon):
                 assert box_distance(loc[i], *cube_fp) >= radius * 0.9, (obj.name, frame)
             if frame >= 61:
                 assert box_distance(loc[i], *wall_spec) >= radius * 0.9, (obj.name, frame)
-        # heading keys are continuous (unwrapped) and face the direction of travel
+        # heading keys are continuous (unwrapped) and face the direction of travel (-Y forward)
         assert np.max(np.abs(np.diff(rot[:, 2]))) < math.radians(45)
+        step = np.diff(loc[:, :2], axis=0)
+        moving = np.hypot(*step.T) > 0.02
+        travel = np.arctan2(step[moving, 1], step[moving, 0])
+        facing = rot[1:, 2][moving] - math.pi / 2
+        off = np.abs((facing - travel + math.pi) % (2 * math.pi) - math.pi)
+        assert np.median(off) < math.radians(15), np.degrees(np.median(off))
     # no collision at any baked frame
     names = list(tracks)
     for a in range(3):
@@ -462,3 +468,12 @@ def test_library_walk_is_stride_matched_no_foot_sliding(blender, addon):
         strip.repeat = 10.0
     unmatched, _ = _stance_foot_speed(bpy, hero, frames, fps)
     assert unmatched > 3 * stance, (unmatched, stance)
+
+
+def test_modal_simulate_needs_a_window(blender):
+    """The live operator runs from a window timer; headless it refuses clearly (use the bake)."""
+    bpy = blender
+    make_character(bpy, "Solo", (0.0, 0.0))
+    assert not bpy.ops.voiceanim.simulate.poll()
+    with pytest.raises(RuntimeError, match="poll"):
+        bpy.ops.voiceanim.simulate()

@@ -445,7 +445,7 @@ def test_library_walk_is_stride_matched_no_foot_sliding(blender, addon):
     make_target(bpy, "Far", (8.0, 0.0))
     assert bpy.ops.voiceanim.add_character(name="Stroller") == {'FINISHED'}
     hero = bpy.context.view_layer.objects.active
-    hero.voice_anim.nav.is_character = True
+    assert hero.voice_anim.rig.is_character      # found through the retarget side's flag
     hero.location, hero.rotation_euler = (-6.0, 0.0, 0.0), (0.0, 0.0, math.pi / 2)
     hero.voice_anim.nav.goal = "Far"
     nav = scene.voice_anim.nav

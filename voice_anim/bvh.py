@@ -121,17 +121,21 @@ class Motion:
         """(F, J, 4) quaternions (w, x, y, z) of each joint's channels, per-joint order."""
         return np.ascontiguousarray(self._local_rotations_jm().transpose(1, 0, 2))
 
-    def _local_rotations_components(self) -> tuple:
-        """:meth:`local_rotations` as four (J, F) component arrays (w, x, y, z)."""
+    def _local_rotations_components(self, joints=None) -> tuple:
+        """:meth:`local_rotations` as four (J, F) component arrays (w, x, y, z); with ``joints``
+        (sorted indices) four (len(joints), F) arrays of those joints' rows only."""
         F, J = self.n_frames, len(self.joints)
-        out = (np.ones((J, F)), np.zeros((J, F)), np.zeros((J, F)), np.zeros((J, F)))
+        wanted = list(range(J)) if joints is None else [int(k) for k in joints]
+        K = len(wanted)
+        out = (np.ones((K, F)), np.zeros((K, F)), np.zeros((K, F)), np.zeros((K, F)))
         starts = self._channel_starts()
         groups: dict[tuple, list[tuple[int, list[int]]]] = {}
-        for ji, joint in enumerate(self.joints):
+        for row, ji in enumerate(wanted):
+            joint = self.joints[ji]
             cols = [int(starts[ji] + k) for k, c in enumerate(joint.channels) if c.endswith("rotation")]
             axes = tuple(c[0] for c in joint.channels if c.endswith("rotation"))
             if cols:
-                groups.setdefault(axes, []).append((ji, cols))
+                groups.setdefault(axes, []).append((row, cols))
         data_t = np.ascontiguousarray(self.channel_data.T)  # (C, F): channel rows contiguous
         for axes, members in groups.items():
             idx = np.array([m[0] for m in members])
@@ -196,25 +200,45 @@ class Motion:
     # ----------------------------------------------------------------- world values
     def world_transforms(self) -> tuple[np.ndarray, np.ndarray]:
         """(world_rotations (F,J,4), world_positions (F,J,3)) by forward kinematics."""
-        # component-major (J, F) arrays (rotations' component helpers), and one step per depth
+        _, wq, wp = self.world_transforms_of(None)
+        return wq, wp
+
+    def world_transforms_of(self, joints) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Forward kinematics of ``joints`` (indices; None = all) and their ancestors only:
+        (sub, world_rotations (F,K,4), world_positions (F,K,3)), column k being joint sub[k]
+        (sub sorted; every joint when ``joints`` is None). Same values as world_transforms."""
+        # component-major (K, F) arrays (rotations' component helpers), and one step per depth
         # level of the hierarchy (all the joints of a level at once): the same products per
         # element as joint by joint on (F, J, 4) arrays
-        lq = self._local_rotations_components()
-        lp_full = self.local_positions()
-        lp = tuple(np.ascontiguousarray(lp_full[..., k].T) for k in range(3))
         parents = self.parents
         J, F = len(parents), self.n_frames
-        wq = tuple(np.empty((J, F)) for _ in range(4))
-        wp = tuple(np.empty((J, F)) for _ in range(3))
-        depth = np.zeros(len(parents), dtype=np.int64)
+        need = np.ones(J, dtype=bool)
+        if joints is not None:
+            need[:] = False
+            for k in joints:
+                k = int(k)
+                while k >= 0 and not need[k]:
+                    need[k] = True
+                    k = int(parents[k])
+        sub = np.flatnonzero(need)
+        K = len(sub)
+        row = np.full(J, -1, dtype=np.int64)
+        row[sub] = np.arange(K)
+        lq = self._local_rotations_components(None if joints is None else sub)
+        lp_full = self.local_positions()
+        lp = tuple(np.ascontiguousarray(lp_full[:, sub, k].T) for k in range(3))
+        wq = tuple(np.empty((K, F)) for _ in range(4))
+        wp = tuple(np.empty((K, F)) for _ in range(3))
+        depth = np.zeros(J, dtype=np.int64)
         for i, p in enumerate(parents):  # parents come first in file order
             depth[i] = 0 if p < 0 else depth[p] + 1
-        roots = np.flatnonzero(parents < 0)
+        d_sub, p_sub = depth[sub], parents[sub]
+        roots = np.flatnonzero(p_sub < 0)
         for dst, src in zip(wq + wp, lq + lp):
             dst[roots] = src[roots]
-        for level in range(1, int(depth.max(initial=0)) + 1):
-            idx = np.flatnonzero(depth == level)
-            par = parents[idx]
+        for level in range(1, int(d_sub.max(initial=0)) + 1):
+            idx = np.flatnonzero(d_sub == level)
+            par = row[p_sub[idx]]
             q_p = tuple(c[par] for c in wq)
             v = tuple(c[idx] for c in lp)
             for dst, val in zip(wq, rot._qmul(q_p, tuple(c[idx] for c in lq))):
@@ -225,7 +249,7 @@ class Motion:
             ut = rot._cross(u, t)
             for k in range(3):
                 wp[k][idx] = wp[k][par] + (v[k] + q_p[0] * t[k] + ut[k])
-        return (np.ascontiguousarray(np.stack(wq, axis=-1).transpose(1, 0, 2)),
+        return (sub, np.ascontiguousarray(np.stack(wq, axis=-1).transpose(1, 0, 2)),
                 np.ascontiguousarray(np.stack(wp, axis=-1).transpose(1, 0, 2)))
 
     def world_positions(self) -> np.ndarray:

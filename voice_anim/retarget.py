@@ -142,18 +142,27 @@ class SourceSkeleton:
         return self._dir_cache
 
 
-def _tail_points(motion, mapping: Mapping, rig: Rig, wq, wp) -> np.ndarray:
-    """(F,16,3) source tail point of every rig bone."""
+def _tail_points(motion, mapping: Mapping, rig: Rig, wq, wp, col=None) -> np.ndarray:
+    """(F,16,3) source tail point of every rig bone. ``col``: column of each source joint in
+    ``wq``/``wp`` (None: the joint's own index)."""
     names = motion.names
     idx = {n: i for i, n in enumerate(names)}
+    def c_of(k):
+        if col is None:
+            return k
+        if col[k] < 0:  # _source_joints_read and this function disagree: a bug, not bad input
+            raise AssertionError(f"source joint {names[k]!r} has no world transform column")
+        return int(col[k])
+
     child_of = _chain_children(rig)
     F = wp.shape[0]
     tails = np.empty((F, len(rig.names), 3))
     for j, tname in enumerate(rig.names):
-        src = idx[mapping.joints[tname]]
+        src_j = idx[mapping.joints[tname]]
+        src = c_of(src_j)
         c = child_of.get(tname)
         if c is not None:
-            tails[:, j] = wp[:, idx[mapping.joints[c]]]
+            tails[:, j] = wp[:, c_of(idx[mapping.joints[c]])]
             continue
         spec = mapping.tails.get(tname) or end_tail_spec(motion, mapping.joints[tname], tname)
         pts = []
@@ -161,13 +170,13 @@ def _tail_points(motion, mapping: Mapping, rig: Rig, wq, wp) -> np.ndarray:
             if s.endswith("@end"):
                 k = idx.get(s[:-4])
                 if k is not None and motion.joints[k].end_site is not None:
-                    pts.append(wp[:, k] + rot.qrot(wq[:, k], motion.joints[k].end_site))
+                    pts.append(wp[:, c_of(k)] + rot.qrot(wq[:, c_of(k)], motion.joints[k].end_site))
             elif s in idx:
-                pts.append(wp[:, idx[s]])
+                pts.append(wp[:, c_of(idx[s])])
         if pts:
             tails[:, j] = np.mean(pts, axis=0)
         else:  # extend the joint's own offset, rotated by the joint
-            off = motion.joints[src].offset
+            off = motion.joints[src_j].offset
             if np.linalg.norm(off) < 1e-9:
                 off = np.array([0.0, 0.1, 0.0])
             tails[:, j] = wp[:, src] + rot.qrot(wq[:, src], off)
@@ -176,6 +185,25 @@ def _tail_points(motion, mapping: Mapping, rig: Rig, wq, wp) -> np.ndarray:
         if np.any(bad):
             tails[bad, j] = wp[bad, src] + rot.qrot(wq[bad, src], np.array([0.0, 0.1, 0.0]))
     return tails
+
+
+def _source_joints_read(motion, mapping: Mapping, rig: Rig) -> list[int]:
+    """Indices of the source joints whose world transforms :func:`source_skeleton` reads (the
+    mapped joints and the tail points of _tail_points); the FK needs only them and their
+    ancestors (fingers, thumbs, toes... are never read)."""
+    idx = {n: i for i, n in enumerate(motion.names)}
+    child_of = _chain_children(rig)
+    out = set()
+    for tname in rig.names:
+        out.add(idx[mapping.joints[tname]])
+        if child_of.get(tname) is not None:
+            continue  # the child's mapped joint, already in
+        spec = mapping.tails.get(tname) or end_tail_spec(motion, mapping.joints[tname], tname)
+        for s in spec:
+            k = idx.get(s[:-4] if s.endswith("@end") else s)
+            if k is not None:
+                out.add(k)
+    return sorted(out)
 
 
 def _chain_children(rig: Rig) -> dict[str, str]:
@@ -223,16 +251,26 @@ def _frame_quat(y_dir: np.ndarray, x_hint: np.ndarray) -> np.ndarray:
 
 def source_skeleton(motion, mapping: Mapping, rig: Rig = RIG, rest: str = "auto",
                     world=None) -> SourceSkeleton:
-    wq, wp = world if world is not None else motion.world_transforms()
+    # world: (wq, wp) of every joint, or (sub, wq, wp) of the joints sub (world_transforms_of)
+    if world is None:
+        world = motion.world_transforms()
+    col = None
+    if len(world) == 3:
+        sub, wq, wp = world
+        col = np.full(len(motion.joints), -1, dtype=np.int64)
+        col[sub] = np.arange(len(sub))
+    else:
+        wq, wp = world
     idx = {n: i for i, n in enumerate(motion.names)}
-    src = np.array([idx[mapping.joints[t]] for t in rig.names])
+    src_m = np.array([idx[mapping.joints[t]] for t in rig.names])
+    src = src_m if col is None else col[src_m]
     heads = wp[:, src]
-    tails = _tail_points(motion, mapping, rig, wq, wp)
+    tails = _tail_points(motion, mapping, rig, wq, wp, col)
     rotations = wq[:, src]
     # rest candidates: OFFSET pose (rotations identity) and frame 0
     bq, bp = _bind_world(motion)
     b_tails = _tail_points(motion, mapping, rig, bq[None], bp[None])[0]
-    cand = {"bind": (bp[src], b_tails, bq[src])}
+    cand = {"bind": (bp[src_m], b_tails, bq[src_m])}
     if heads.shape[0]:
         cand["first_frame"] = (heads[0], tails[0], rotations[0])
     if rest == "auto":
@@ -626,7 +664,7 @@ def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
     if m.n_frames == 0:
         raise bvh_mod.BVHError("the clip has no frames to retarget", motion.path)
     mp = resolve_mapping(m, mapping)
-    world = m.world_transforms()
+    world = m.world_transforms_of(_source_joints_read(m, mp, rig))
     src = source_skeleton(m, mp, rig, opts.rest, world)
     solver = _Solver(rig)
     F, J = src.heads.shape[0], len(rig.names)

@@ -542,6 +542,27 @@ class _Solver:
         heads = heads.transpose(2, 1, 0)
         return np.ascontiguousarray(heads), np.ascontiguousarray(tails)
 
+    def fk_heights(self, root_pos: np.ndarray, parts, joints) -> tuple[np.ndarray, np.ndarray]:
+        """The Y components of :meth:`fk`'s heads and tails of ``joints`` only, (F, n) each: the
+        same sums in the same order (the root, then each ancestor's offset down the chain)."""
+        offs, rotated = parts
+        parents = self.rig.parents
+        row = np.cumsum(parents >= 0) - 1  # joint -> its row in offs (children only)
+        root_y = np.asarray(root_pos, float)[:, 1]
+        hy, ty = [], []
+        for j in joints:
+            chain = []
+            k = int(j)
+            while parents[k] >= 0:
+                chain.append(k)
+                k = int(parents[k])
+            h = root_y
+            for c in reversed(chain):
+                h = h + offs[1][row[c]]
+            hy.append(h)
+            ty.append(h + rotated[1][int(j)])
+        return np.stack(hy, axis=-1), np.stack(ty, axis=-1)
+
     def fk_parts(self, world_q: np.ndarray):
         """The root-independent part of :meth:`fk`: parent-rotated head offsets and rotated bone
         vectors, component-major (the same products as qrot on (F, J, 4), element for element)."""
@@ -691,7 +712,6 @@ def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
     hip_src = src.heads[:, rig.index("Hip")]
     root = hip_src * scale
     fk_parts = solver.fk_parts(world_q)
-    heads, tails = solver.fk(root, world_q, fk_parts)
 
     # contacts on the source ankles
     feet = [rig.index("Left_Foot"), rig.index("Right_Foot")]
@@ -699,23 +719,23 @@ def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
     ankle_rest = rig.heads[feet, 1]  # rest ankle heights
     toe_rest = rig.tails[feet, 1]
     if opts.ground:
-        sole = np.minimum(heads[:, feet, 1] - ankle_rest, tails[:, feet, 1] - toe_rest)  # (F,2)
+        feet_y, toes_y = solver.fk_heights(root, fk_parts, feet)  # = fk's heads/tails [:, feet, 1]
+        sole = np.minimum(feet_y - ankle_rest, toes_y - toe_rest)  # (F,2)
         if contacts.any():
             offset = -float(np.percentile(sole[contacts], 20))
         else:
             offset = -float(np.percentile(sole.min(axis=1), 5))
         root = root + np.array([0.0, offset, 0.0])
-        heads, tails = solver.fk(root, world_q, fk_parts)  # same frames, shifted root
+    heads, tails = solver.fk(root, world_q, fk_parts)  # same frames, shifted root
 
     if opts.ik_legs:
         world_q, euler_app, local_q = _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads,
                                               tails, contacts, m.frame_time, opts)
         legs = [rig.index(f"{s}_{n}") for s in ("Left", "Right") for n in ("Thigh", "Shin", "Foot")]
         fk_parts = solver.fk_parts_update(fk_parts, world_q, legs)
+        if opts.ground:  # the hip lift needs only the feet: their heights, then one full FK
+            root = _lift_root(solver, rig, root, fk_parts, m.frame_time)
         heads, tails = solver.fk(root, world_q, fk_parts)
-    if opts.ground and opts.ik_legs:
-        root, heads, tails = _lift_root(solver, rig, root, world_q, heads, tails, m.frame_time,
-                                        fk_parts if opts.ik_legs else None)
     if opts.ik_arms:
         world_q, euler_app, local_q = _arm_ik(solver, rig, root, world_q, euler_app, local_q, heads,
                                               src, scale)
@@ -740,15 +760,17 @@ def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
     return res
 
 
-def _lift_root(solver, rig, root, world_q, heads, tails, frame_time, fk_parts=None):
+def _lift_root(solver, rig, root, fk_parts, frame_time):
     """Raise the hips where a foot still goes below the floor after IK (a straight leg cannot
     lift its own foot). The lift is a running max then a moving average over ~0.2 s, which never
-    falls below the needed lift, so the hips rise smoothly."""
+    falls below the needed lift, so the hips rise smoothly. Returns the new root positions
+    (``root`` itself when no lift is needed); ``fk_parts``: the solver's fk_parts of the frames."""
     feet = [rig.index("Left_Foot"), rig.index("Right_Foot")]
-    sole = np.minimum(heads[:, feet, 1] - rig.heads[feet, 1], tails[:, feet, 1] - rig.tails[feet, 1])
+    feet_y, toes_y = solver.fk_heights(root, fk_parts, feet)
+    sole = np.minimum(feet_y - rig.heads[feet, 1], toes_y - rig.tails[feet, 1])
     need = np.maximum(0.0, -sole.min(axis=1))
     if not np.any(need > 1e-4):
-        return root, heads, tails
+        return root
     w = max(1, int(round(0.1 / frame_time)))
     padded = np.pad(need, w, mode="edge")
     win = np.lib.stride_tricks.sliding_window_view(padded, 2 * w + 1)
@@ -757,8 +779,7 @@ def _lift_root(solver, rig, root, world_q, heads, tails, frame_time, fk_parts=No
     lift = np.lib.stride_tricks.sliding_window_view(padded, 2 * w + 1).mean(axis=1)
     root = root.copy()
     root[:, 1] += lift
-    heads, tails = solver.fk(root, world_q, fk_parts)  # fk_parts: of these world_q, if given
-    return root, heads, tails
+    return root
 
 
 def _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads, tails, contacts, frame_time, opts):

@@ -283,9 +283,11 @@ class Motion:
                       list(self.warnings), dict(self.meta))
 
     def subset_frames(self, index) -> "Motion":
-        m = self.copy()
-        m.channel_data = np.ascontiguousarray(self.channel_data[index])
-        return m
+        joints = [BVHJoint(j.name, j.parent, np.array(j.offset, float), list(j.channels),
+                           None if j.end_site is None else np.array(j.end_site, float))
+                  for j in self.joints]  # as copy(), without copying every frame first
+        return Motion(joints, self.frame_time, np.ascontiguousarray(self.channel_data[index]),
+                      self.path, list(self.warnings), dict(self.meta))
 
     def resample(self, fps: float) -> "Motion":
         """Nearest-frame resampling to ``fps`` (rotations are not interpolated)."""

@@ -479,6 +479,7 @@ class SimulationSession:
         z = scene_io.ground_height_at(self._geometry, x, y) if self._geometry is not None else 0.0
         obj = make_obstacle_cube(self.scene, (x, y, z + size / 2.0), size)
         obj.voice_anim.nav.spawned_by_command = True
+        _appear_at(obj, getattr(self, "current_frame", self.scene.frame_current), self.scene.frame_start)
         self.spawned.append(obj.name)
         self.history.append(("add", obj.name))
         return f"added obstacle {obj.name} at ({x:.2f}, {y:.2f})"
@@ -510,7 +511,7 @@ class SimulationSession:
             if kind == "add":
                 obj = bpy.data.objects.get(name)
                 if obj is not None:
-                    bpy.data.objects.remove(obj)
+                    _delete_spawned(obj)
                 if name in self.spawned:
                     self.spawned.remove(name)
                 return f"undid: added obstacle {name}"
@@ -553,6 +554,7 @@ class SimulationSession:
         """Advance the simulation to ``frame`` and record (live: also key) every character."""
         scene = self.scene
         steps = 1 if self.last_frame is None else max(1, frame - self.last_frame)
+        self.current_frame = frame
         for command in pop_due(scene, frame):
             self.handle_command(command)
         self.sim.set_obstacles(self._obstacle_specs())
@@ -686,10 +688,7 @@ class SimulationSession:
         for name in list(self.spawned):
             obj = bpy.data.objects.get(name)
             if obj is not None:
-                mesh = obj.data
-                bpy.data.objects.remove(obj)
-                if mesh is not None and mesh.users == 0:
-                    bpy.data.meshes.remove(mesh)
+                _delete_spawned(obj)
         self.spawned.clear()
         coll = scene_io.obstacles_collection(scene, create=bool(self.removed))
         for name in self.removed:
@@ -745,6 +744,29 @@ class SimulationSession:
             item.payload, item.frame, item.source = payload, frame, source
         scene.frame_set(snap.frame)
         self.snapshot = None
+
+
+def _delete_spawned(obj) -> None:
+    """Remove an obstacle a command made, with its mesh and its visibility keys."""
+    mesh = obj.data
+    action = obj.animation_data.action if obj.animation_data else None
+    bpy.data.objects.remove(obj)
+    if mesh is not None and mesh.users == 0:
+        bpy.data.meshes.remove(mesh)
+    if action is not None and action.users == 0:
+        bpy.data.actions.remove(action)
+
+
+def _appear_at(obj, frame: int, first_frame: int) -> None:
+    """Key the obstacle hidden before ``frame`` and shown from it, so playback and renders show
+    it arriving when the command came (booleans key with constant interpolation)."""
+    if frame <= first_frame:
+        return
+    for prop in ("hide_viewport", "hide_render"):
+        setattr(obj, prop, True)
+        obj.keyframe_insert(prop, frame=frame - 1)
+        setattr(obj, prop, False)
+        obj.keyframe_insert(prop, frame=frame)
 
 
 def make_obstacle_cube(scene, location, size: float):

@@ -477,3 +477,24 @@ def test_modal_simulate_needs_a_window(blender):
     assert not bpy.ops.voiceanim.simulate.poll()
     with pytest.raises(RuntimeError, match="poll"):
         bpy.ops.voiceanim.simulate()
+
+
+def test_obstacle_added_by_command_appears_at_its_frame(blender, addon):
+    bpy = blender
+    queue = _mod(addon, "command_queue")
+    scene = bpy.context.scene
+    for obj in list(bpy.data.objects):
+        bpy.data.objects.remove(obj)
+    make_ramp_ground(bpy)
+    make_target(bpy, "Goal", (6.0, 0.0))
+    make_character(bpy, "Walker", (-6.0, 0.0))
+    scene.frame_start, scene.frame_end = 1, 40
+    queue.push_command(scene, {"action": "go_to", "target": "target"}, frame=1)
+    queue.push_command(scene, {"action": "add_obstacle"}, frame=20)
+    assert bpy.ops.voiceanim.bake_simulation() == {'FINISHED'}
+    spawned = [o for o in bpy.data.objects if o.voice_anim.nav.spawned_by_command]
+    assert len(spawned) == 1
+    scene.frame_set(10)
+    assert spawned[0].hide_render and spawned[0].hide_viewport
+    scene.frame_set(25)
+    assert not spawned[0].hide_render and not spawned[0].hide_viewport

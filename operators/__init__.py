@@ -4,6 +4,7 @@ Sub-modules register in the explicit order below and unregister in reverse (as R
 Each sub-module exposes ``register()`` and ``unregister()``. Errors are never swallowed: a
 failing register raises, after undoing what was registered so far.
 """
+from .ordering import register_in_order, unregister_in_reverse
 from . import preferences, command_queue, props_retarget, props_nav, props_voice, properties
 from . import character, retarget, simulate, voice
 
@@ -22,17 +23,8 @@ _modules = (
 
 
 def register():
-    done = []
-    try:
-        for module in _modules:
-            module.register()
-            done.append(module)
-    except Exception:
-        for module in reversed(done):
-            module.unregister()
-        raise
+    register_in_order(_modules)
 
 
 def unregister():
-    for module in reversed(_modules):
-        module.unregister()
+    unregister_in_reverse(_modules)

@@ -55,21 +55,10 @@ def _ensure_properties():
     if hasattr(bpy.types.Object, "voice_anim"):
         return lambda: None
     from . import command_queue, props_nav, props_retarget, props_voice, properties
+    from .ordering import register_in_order, unregister_in_reverse
     modules = (command_queue, props_retarget, props_nav, props_voice, properties)
-    done = []
-    try:
-        for module in modules:
-            module.register()
-            done.append(module)
-    except Exception:
-        for module in reversed(done):
-            module.unregister()
-        raise
-
-    def undo():
-        for module in reversed(done):
-            module.unregister()
-    return undo
+    register_in_order(modules)
+    return lambda: unregister_in_reverse(modules)
 
 
 def _stem(path: str) -> str:

@@ -2,23 +2,15 @@
 
 The parent panel registers first; feature sub-panels hang under it via ``bl_parent_id``.
 """
+from ..operators.ordering import register_in_order, unregister_in_reverse
 from . import main, retarget, navigation, voice
 
 _modules = (main, retarget, navigation, voice)
 
 
 def register():
-    done = []
-    try:
-        for module in _modules:
-            module.register()
-            done.append(module)
-    except Exception:
-        for module in reversed(done):
-            module.unregister()
-        raise
+    register_in_order(_modules)
 
 
 def unregister():
-    for module in reversed(_modules):
-        module.unregister()
+    unregister_in_reverse(_modules)

@@ -243,3 +243,31 @@ print("registered-ok")
     env = dict(os.environ, BLENDER_USER_RESOURCES=str(tmp_path / "profile"))
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
     assert "registered-ok" in out.stdout, out.stdout + out.stderr
+
+
+def test_registration_errors_are_raised_and_undone():
+    """A failing register() re-raises after unregistering what was already registered."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("ordering", ROOT / "operators" / "ordering.py")
+    ordering = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ordering)
+    log = []
+
+    class Ok:
+        def register(self):
+            log.append("ok+")
+
+        def unregister(self):
+            log.append("ok-")
+
+    class Broken:
+        def register(self):
+            raise RuntimeError("broken register")
+
+        def unregister(self):
+            log.append("broken-")
+
+    with pytest.raises(RuntimeError, match="broken register"):
+        ordering.register_in_order([Ok(), Broken(), Ok()])
+    assert log == ["ok+", "ok-"]

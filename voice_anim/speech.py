@@ -518,8 +518,9 @@ class PocketsphinxEngine(_Engine):
             return said, command, min(support, 0.3), "acoustically far from the phone loop"
         if support >= 0.5:
             return said, command, support, ""
-        if n_content >= 2 and support >= 0.2 or support >= 0.49 * 0.6:
-            # long commands are rarely produced by chance; partial support is enough
+        if n_content >= 2 and support >= 0.2 or support >= 0.49 * 0.6 or n_content >= 3:
+            # long commands are rarely produced by chance; partial support is enough, and a
+            # three-word command that is acoustically close to the phone loop needs none
             return said, command, 0.5 + support / 2, ""
         if ratio is not None and ratio >= self.PHONE_ACCEPT:
             # the verification search misheard, but the grammar path scores about as well as

@@ -139,18 +139,18 @@ def _our_draw_handlers_and_timers(bpy) -> list[str]:
 
 
 def _our_menu_entries(bpy) -> list[str]:
+    """Draw functions of ours appended to Blender's menus, headers and panels. Reads the
+    ``_draw_funcs`` list without calling ``_dyn_ui_initialize`` (which would wrap every
+    class's draw for the rest of the session)."""
     found = []
     for name in dir(bpy.types):
         cls = getattr(bpy.types, name)
-        if isinstance(cls, type) and issubclass(cls, (bpy.types.Menu, bpy.types.Header, bpy.types.Panel)) \
-                and hasattr(cls, "_dyn_ui_initialize"):
-            try:
-                funcs = cls._dyn_ui_initialize()
-            except AttributeError:  # base classes without a draw()
-                continue
-            for fn in funcs:
-                if "voice_anim" in getattr(fn, "__module__", ""):
-                    found.append(f"{name}:{fn.__name__}")
+        if not (isinstance(cls, type) and issubclass(cls, (bpy.types.Menu, bpy.types.Header, bpy.types.Panel))):
+            continue
+        draw = cls.__dict__.get("draw")
+        for fn in getattr(draw, "_draw_funcs", None) or ():
+            if "voice_anim" in getattr(fn, "__module__", ""):
+                found.append(f"{name}:{fn.__name__}")
     return found
 
 

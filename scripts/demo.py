@@ -62,8 +62,9 @@ def main(argv=None) -> int:
     blend = out / "demo.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(blend))
     log(f"saved {blend.relative_to(ROOT)}")
+    log("summary:")
     for line in summary:
-        log(line)
+        log("  " + line)
     log(f"done in {time.perf_counter() - t0:.1f} s")
     return 0
 

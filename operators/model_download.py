@@ -131,7 +131,7 @@ class DownloadManager:
                 fraction = job.fraction
                 if fraction is not None:
                     wm.progress_update(int(fraction * 1000))
-            _tag_redraw()
+            tag_ui_redraw()
             return True
         self.job = None
         if self._progress_open and wm is not None:
@@ -143,7 +143,7 @@ class DownloadManager:
             self.message, self.failed = f"Speech model installed in {job.result}", False
         print(f"Voice Anim: {self.message}")
         _notify(self.message, self.failed)
-        _tag_redraw()
+        tag_ui_redraw()
         return False
 
     def shutdown(self, wait: float = 2.0) -> None:
@@ -189,14 +189,20 @@ def _wrap(text: str, width: int = 80) -> list[str]:
     return textwrap.wrap(text, width) or [""]
 
 
-def _tag_redraw():
+def tag_ui_redraw():
+    """Redraw the 3D views' sidebars (not the viewports themselves) and the preferences: where
+    the voice and download state is shown."""
     wm = bpy.context.window_manager
     if wm is None:
         return
     for window in wm.windows:
         for area in window.screen.areas:
-            if area.type in {'VIEW_3D', 'PREFERENCES'}:
+            if area.type == 'PREFERENCES':
                 area.tag_redraw()
+            elif area.type == 'VIEW_3D':
+                for region in area.regions:
+                    if region.type == 'UI':
+                        region.tag_redraw()
 
 
 class VOICEANIM_OT_download_model(Operator):

@@ -29,6 +29,7 @@ from bpy.props import EnumProperty, StringProperty
 from bpy.types import Operator
 
 from . import model_download
+from .model_download import tag_ui_redraw as _tag_redraw
 from .command_queue import push_command
 from .preferences import get_preferences
 from .props_voice import add_history
@@ -609,22 +610,6 @@ class VOICEANIM_OT_check_voice_dependencies(Operator):
         if not problems:
             self.report({'INFO'}, "Voice input ready")
         return {'FINISHED'}
-
-
-
-def _tag_redraw():
-    """Redraw the 3D views' sidebars (not the viewports themselves) and the preferences."""
-    wm = bpy.context.window_manager
-    if wm is None:
-        return
-    for window in wm.windows:
-        for area in window.screen.areas:
-            if area.type == 'PREFERENCES':
-                area.tag_redraw()
-            elif area.type == 'VIEW_3D':
-                for region in area.regions:
-                    if region.type == 'UI':
-                        region.tag_redraw()
 
 
 classes = (

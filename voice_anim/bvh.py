@@ -119,7 +119,7 @@ class Motion:
     # ----------------------------------------------------------------- local values
     def local_rotations(self) -> np.ndarray:
         """(F, J, 4) quaternions (w, x, y, z) of each joint's channels, per-joint order."""
-        return np.ascontiguousarray(self._local_rotations_jm().transpose(1, 0, 2))
+        return np.ascontiguousarray(np.stack(self._local_rotations_components(), axis=-1).transpose(1, 0, 2))
 
     def _local_rotations_components(self, joints=None) -> tuple:
         """:meth:`local_rotations` as four (J, F) component arrays (w, x, y, z); with ``joints``
@@ -160,29 +160,6 @@ class Motion:
                 q = nq
             for dst, val in zip(out, q):
                 dst[idx] = val
-        return out
-
-    def _local_rotations_jm(self) -> np.ndarray:
-        """:meth:`local_rotations` joint-major, (J, F, 4)."""
-        F, J = self.n_frames, len(self.joints)
-        out = rot.qidentity((J, F))
-        starts = self._channel_starts()
-        # group joints with the same rotation channel layout: one vectorized pass per group
-        groups: dict[tuple, list[tuple[int, list[int]]]] = {}
-        for ji, joint in enumerate(self.joints):
-            cols = [int(starts[ji] + k) for k, c in enumerate(joint.channels) if c.endswith("rotation")]
-            axes = tuple(c[0] for c in joint.channels if c.endswith("rotation"))
-            if cols:
-                groups.setdefault(axes, []).append((ji, cols))
-        data_t = np.ascontiguousarray(self.channel_data.T)  # (C, F): channel rows contiguous
-        for axes, members in groups.items():
-            idx = np.array([m[0] for m in members])
-            cols = np.array([m[1] for m in members])  # (G, n)
-            ang = np.radians(data_t[cols])  # (G, n, F)
-            q = rot.axis_quat(axes[0], ang[:, 0])
-            for k in range(1, len(axes)):  # channel list is outermost first: R = R1 R2 R3
-                q = rot.qmul_axis(q, axes[k], ang[:, k])
-            out[idx] = q
         return out
 
     def local_positions(self) -> np.ndarray:

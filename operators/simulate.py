@@ -338,6 +338,7 @@ class SimulationSession:
         self.clips: dict[str, ClipAction] = {}
         self.replaced: list[str] = []                # earlier runs' root actions this one replaces
         self.last_frame: int | None = None
+        self.current_frame: int = scene.frame_current  # the frame being stepped (commands act at it)
         self.fps = scene.render.fps / scene.render.fps_base
         self._geometry = None
         self.finished = False
@@ -479,7 +480,7 @@ class SimulationSession:
         z = scene_io.ground_height_at(self._geometry, x, y) if self._geometry is not None else 0.0
         obj = make_obstacle_cube(self.scene, (x, y, z + size / 2.0), size)
         obj.voice_anim.nav.spawned_by_command = True
-        _appear_at(obj, getattr(self, "current_frame", self.scene.frame_current), self.scene.frame_start)
+        _appear_at(obj, self.current_frame, self.scene.frame_start)
         self.spawned.append(obj.name)
         self.history.append(("add", obj.name))
         return f"added obstacle {obj.name} at ({x:.2f}, {y:.2f})"

@@ -158,23 +158,21 @@ def queue_spoken_commands(bpy, out: Path, names: list[str], clips: list[str], lo
     voice_dir = out / "voice"
     voice_dir.mkdir(parents=True, exist_ok=True)
     recognizer = speech.make_recognizer("pocketsphinx", "en", names=names, clips=clips)
+    typed = grammar.load_grammar("en")
     lines = []
     voices = ["en-us", "en-gb", "en-us+f3"]
     for i, (frame, text) in enumerate(SCRIPT):
         wav = voice_dir / f"{i:02d}_{text.replace(' ', '_')}.wav"
         speak(text, wav, voice=voices[i % len(voices)])
         rec = speech.recognize_file(wav, recognizer=recognizer)
-        if rec.command is not None:
-            queue.push_command(scene, rec.command, source="voice", frame=frame)
-            how = f'heard "{rec.text}" ({rec.confidence:.2f})'
-        else:
+        command, source = rec.command, "voice"
+        how = f'heard "{rec.text}" ({rec.confidence:.2f})'
+        if command is None:
             # what a user without a working microphone does: type it
-            command = grammar.load_grammar("en").parse(text, names=names, clips=clips)
-            queue.push_command(scene, command, source="text", frame=frame)
+            command, source = typed.parse(text, names=names, clips=clips), "text"
             how = f'not recognized ("{rec.text}"), typed instead'
-            command = command
-        lines.append(f"frame {frame:>3}: said \"{text}\" -> {how} -> "
-                     f"{rec.command if rec.command is not None else command}")
+        queue.push_command(scene, command, source=source, frame=frame)
+        lines.append(f"frame {frame:>3}: said \"{text}\" -> {how} -> {command}")
         log(lines[-1])
     return lines
 
@@ -320,7 +318,7 @@ def run(bpy, out: Path, frames: int = 300, renders: int = 4, log=print) -> list[
     nav.cell_size = 0.25
 
     library = _mod("voice_anim.library")
-    clips = [c["keyword"] for c in library.load_index()["clips"]] if hasattr(library, "load_index") else []
+    clips = library.keywords()
     names = [o.name for o in scene.objects if o.type in {'EMPTY', 'MESH'} and o.name != "Ground"]
     summary += queue_spoken_commands(bpy, out, names, clips, log)
 

@@ -105,12 +105,18 @@ class Segmenter:
     floor, so dithered silence never counts). An utterance starts after ``onset`` speech frames
     and ends after ``hangover`` frames back near the floor; ``preroll`` frames before the onset
     are included so the first consonant is not clipped.
+
+    ``pause`` (< ``hangover``): after that many quiet frames a ("pause", frame) event comes,
+    preceded by all the utterance's audio so far. A recognizer can decode the utterance then,
+    speculatively, while the hangover runs out: if the utterance ends at that pause (no speech
+    before the hangover is over), the result is ready at once; if speech resumes, it is dropped.
     """
 
     def __init__(self, start_db: float = 12.0, stop_db: float = 7.0, onset: int = 3,
                  hangover: int = 22, preroll: int = 25, max_frames: int = 800,
-                 abs_floor_db: float = 36.0):
+                 abs_floor_db: float = 36.0, pause: int | None = 6):
         self.start_db, self.stop_db, self.onset, self.hangover = start_db, stop_db, onset, hangover
+        self.pause = pause if pause is not None and 0 < pause < hangover else None
         self.preroll, self.max_frames, self.abs_floor_db = preroll, max_frames, abs_floor_db
         self.reset()
 
@@ -134,7 +140,8 @@ class Segmenter:
             self.floor_db = 0.98 * self.floor_db + 0.02 * e_db
 
     def process(self, samples: np.ndarray) -> list[tuple[str, object]]:
-        """Feed int16 samples; returns events ("start", frame), ("audio", int16), ("end", frame)."""
+        """Feed int16 samples; returns events ("start", frame), ("audio", int16), ("pause", frame),
+        ("end", frame)."""
         x = np.concatenate([self._rest, samples]) if len(self._rest) else samples
         n = len(x) // FRAME
         self._rest = x[n * FRAME:].copy()
@@ -170,6 +177,10 @@ class Segmenter:
             else:
                 self.run = 0
                 self.voiced_frames += 1
+            if self.run == self.pause and self.utt_frames < self.max_frames:
+                events.append(("audio", np.concatenate(pending)))
+                pending = []
+                events.append(("pause", self.frames_total))
             if self.run >= self.hangover or self.utt_frames >= self.max_frames:
                 events.append(("audio", np.concatenate(pending)))
                 pending = []
@@ -194,12 +205,10 @@ class _Engine:
     """One decoding backend. Subclasses implement the four hooks; the base does segmentation."""
 
     engine = ""
-    batch = False          # True: decode the whole utterance at its end instead of while spoken
+    batch = False          # True: decode the whole utterance at once (at a pause or its end)
 
     def begin(self) -> None: ...
-    def feed(self, pcm: bytes) -> None: ...
-    def begin_live(self) -> None: ...            # batch engines: searches that run while spoken
-    def feed_live(self, pcm: bytes) -> None: ...
+    def feed(self, pcm: bytes, full: bool = False) -> None: ...
     def finish(self) -> tuple[str, dict | None, float, str]:
         """-> (text, command or None, confidence, reject reason)."""
         raise NotImplementedError
@@ -225,6 +234,7 @@ class SegmentedRecognizer:
         self._proc = 0.0
         self._utt_open = False
         self._buffer: list[np.ndarray] = []
+        self._spec: tuple[int, tuple] | None = None   # (pause frame, batch decode result)
 
     # -- Recognizer API ----------------------------------------------------------------------
     @property
@@ -250,7 +260,8 @@ class SegmentedRecognizer:
     def reset(self) -> None:
         self._buffer = []
         self._rng = np.random.default_rng(1234)   # same dither per utterance: reproducible
-        if self._utt_open and (not self.engine.batch or getattr(self.engine, "_live", False)):
+        self._spec = None
+        if self._utt_open and not self.engine.batch:
             try:
                 self.engine.finish()
             except Exception:  # noqa: BLE001 - abandoning the utterance anyway
@@ -268,13 +279,15 @@ class SegmentedRecognizer:
             t0 = time.perf_counter()
             if kind == "start":
                 self._buffer = []
-                self.engine.begin_live()
+                self._spec = None
                 if not self.engine.batch:
                     self.engine.begin()
                 self._utt_open = True
                 self._proc = 0.0
             elif kind == "audio" and self._utt_open:
                 self._feed(value)
+            elif kind == "pause" and self._utt_open and self.engine.batch:
+                self._speculate(int(value))
             elif kind == "end" and self._utt_open:
                 self._pending.append(self._finish(int(value)))
             self._proc += time.perf_counter() - t0
@@ -284,7 +297,6 @@ class SegmentedRecognizer:
         pcm = dither(samples, self._rng)
         if self.engine.batch:
             self._buffer.append(pcm)
-            self.engine.feed_live(pcm.tobytes())
         else:
             self.engine.feed(pcm.tobytes())
 
@@ -302,6 +314,33 @@ class SegmentedRecognizer:
         return self._pending.popleft() if self._pending else None
 
     # -- internals -----------------------------------------------------------------------
+    #: speculative decodes only for utterances up to this long (s): longer ones are no command
+    #: (the longest phrases take ~2 s), and decoding a long sentence at every pause costs CPU
+    SPECULATE_MAX = 3.0
+
+    def _decode_batch(self) -> tuple:
+        """Decode the buffered utterance as a whole (batch engines), plus trailing silence.
+
+        Whole-utterance decoding: batch cepstral mean normalisation is much more accurate on
+        short commands than pocketsphinx's live CMN estimate. TAIL_PAD s of dithered silence
+        follow the audio: without it the FSG search often ends inside a longer phrase
+        ("select ...") instead of the word said ("slower"). The pad is the same every time.
+        """
+        self.engine.voiced_frames = self.segmenter.voiced_frames
+        pad = dither(np.zeros(int(TAIL_PAD * SAMPLE_RATE), np.int16), np.random.default_rng(99))
+        audio = np.concatenate(self._buffer + [pad])
+        self.engine.begin()
+        self.engine.feed(audio.tobytes(), full=True)
+        return self.engine.finish()
+
+    def _speculate(self, frame: int) -> None:
+        """At a pause: decode now, so the result is ready when the hangover ends."""
+        self._spec = None
+        seg = self.segmenter
+        if seg.utt_frames > self.SPECULATE_MAX * 100:
+            return
+        self._spec = (frame, self._decode_batch())
+
     def _finish(self, end_frame: int) -> Recognition:
         t0 = time.perf_counter()
         seg = self.segmenter
@@ -310,16 +349,15 @@ class SegmentedRecognizer:
         voiced = seg.voiced_frames / 100.0
         self.engine.voiced_frames = seg.voiced_frames
         if self.engine.batch:
-            # whole-utterance decoding: batch cepstral mean normalisation is much more
-            # accurate on short commands than pocketsphinx's live CMN estimate
-            self.engine.begin()
-            # 0.3 s of trailing (dithered) silence: without it the FSG search often ends
-            # inside a longer phrase ("select ...") instead of the word said ("slower")
-            self._buffer.append(dither(np.zeros(int(TAIL_PAD * SAMPLE_RATE), np.int16), self._rng))
-            audio = np.concatenate(self._buffer)
-            self.engine.feed(audio.tobytes(), full=True)
+            spec, self._spec = self._spec, None
+            if spec is not None and spec[0] == end_frame - (seg.hangover - (seg.pause or 0)):
+                # decoded at the pause that began this hangover: nothing was said since
+                text, command, conf, reason = spec[1]
+            else:
+                text, command, conf, reason = self._decode_batch()
             self._buffer = []
-        text, command, conf, reason = self.engine.finish()
+        else:
+            text, command, conf, reason = self.engine.finish()
         self._utt_open = False
         if self._names_dirty:
             self.engine.rebuild()
@@ -461,29 +499,20 @@ class PocketsphinxEngine(_Engine):
                                                           allphone=self.phone_lm,
                                                           **self.PHONE_OPTIONS))
 
-    # The verification search runs while the user speaks (live CMN is good enough to tell
-    # garbage from commands); the grammar search decodes the whole utterance at its end with
-    # batch CMN, which is what makes short commands accurate, and is cheap (small FSG).
-    def begin_live(self) -> None:
-        self.verify_dec.start_utt()
-        self._live = True
-
-    def feed_live(self, pcm: bytes) -> None:
-        self.verify_dec.process_raw(pcm, False, False)
-
+    # All three searches decode the whole utterance at once (batch CMN, which is what makes
+    # short commands accurate): at the pause that may end it (speculatively, see Segmenter),
+    # or at its end. Files and streams decode the same audio.
     def begin(self) -> None:
         self.grammar_dec.start_utt()
+        self.verify_dec.start_utt()
         if self.phone_dec is not None:
             self.phone_dec.start_utt()
-        if not getattr(self, "_live", False):
-            self.verify_dec.start_utt()
 
     def feed(self, pcm: bytes, full: bool = False) -> None:
         self.grammar_dec.process_raw(pcm, False, full)
+        self.verify_dec.process_raw(pcm, False, full)
         if self.phone_dec is not None:
             self.phone_dec.process_raw(pcm, False, full)
-        if not getattr(self, "_live", False):
-            self.verify_dec.process_raw(pcm, False, full)
 
     def _phone_ratio(self, h1) -> float | None:
         """Grammar vs phone-loop path score per frame (log-1.0001 units; 0 = as good)."""
@@ -500,7 +529,6 @@ class PocketsphinxEngine(_Engine):
         return (math.log(g) - math.log(a)) / math.log(1.0001) / n
 
     def finish(self):
-        self._live = False
         self.grammar_dec.end_utt()
         self.verify_dec.end_utt()
         h1, h2 = self.grammar_dec.hyp(), self.verify_dec.hyp()
@@ -509,6 +537,7 @@ class PocketsphinxEngine(_Engine):
         said = h1.hypstr if h1 else ""
         heard = h2.hypstr if h2 else ""
         ratio = self.phone_ratio = self._phone_ratio(h1)
+        self.last = {"said": said, "heard": heard, "ratio": ratio}   # for diagnostics
         far = ratio is not None and ratio < self.PHONE_REJECT
         command = self.grammar.parse(said, self.names, self.clips) if said else None
         if command is None:
@@ -847,7 +876,8 @@ def recognize_utterance(recognizer: SegmentedRecognizer, samples: np.ndarray) ->
     pauses is judged as a whole instead of as separate command-sized pieces.
     """
     t0 = time.perf_counter()
-    seg = Segmenter()
+    rs = recognizer.segmenter
+    seg = Segmenter(hangover=rs.hangover, pause=rs.pause)
     starts, ends, voiced = [], [], 0
     for i in range(0, len(samples), 1600):
         for kind, value in seg.process(samples[i:i + 1600]):
@@ -856,13 +886,18 @@ def recognize_utterance(recognizer: SegmentedRecognizer, samples: np.ndarray) ->
             elif kind == "end":
                 ends.append(int(value))
                 voiced += seg.voiced_frames
+    cut = 0
     if seg.in_speech:
         ends.append(seg.frames_total)
         voiced += seg.voiced_frames
+    elif seg.pause and recognizer.engine.batch:
+        # a stream decodes at the pause that starts the final hangover (speculation): the
+        # same audio, so files and streams give the same answers
+        cut = seg.hangover - seg.pause
     if not starts:
         return Recognition(text="", command=None, confidence=0.0,
                            seconds=time.perf_counter() - t0, start=0.0, end=0.0, reason="no speech")
-    a, b = starts[0] * FRAME, min(len(samples), ends[-1] * FRAME)
+    a, b = starts[0] * FRAME, min(len(samples), (ends[-1] - cut) * FRAME)
     rec = recognizer
     rec.reset()
     rec._utt_open = True
@@ -873,7 +908,7 @@ def recognize_utterance(recognizer: SegmentedRecognizer, samples: np.ndarray) ->
     rec.segmenter.utt_start = starts[0]
     rec.segmenter.voiced_frames = voiced
     rec._proc = 0.0
-    result = rec._finish(ends[-1])
+    result = rec._finish(ends[-1] - cut)
     rec.reset()
     result.seconds = time.perf_counter() - t0
     return result

@@ -183,3 +183,41 @@ def test_frame_parsing_fast_paths_agree_with_python_floats():
     n = m.channel_data.shape[1]
     with pytest.raises(bvh.BVHError, match="not a number"):
         bvh.read_bvh(head + " ".join(["0"] * (n - 1)) + " #1\n")
+
+
+def _printf_rows(data):
+    """What the writer must produce: every cell through Python's ``"%.6g"`` after rounding to 6
+    decimals, cells joined by spaces, one row per line (np.savetxt's text)."""
+    data = np.round(np.asarray(data, float), 6) + 0.0
+    data = data if data.ndim == 2 else data[:, None]  # savetxt writes a 1-D array as a column
+    return "".join(" ".join("%.6g" % v for v in row) + "\n" for row in data)
+
+
+def test_numpy_row_formatting_is_printf_text():
+    """The numpy-built %.6g cells are byte for byte Python's, on the values that are hard to get
+    right: decimal ties (rounded on the binary value, exact halves to even), carries into a new
+    digit, the fixed/exponent boundaries, tiny values, nan/inf and huge values (left to Python)."""
+    rng = np.random.default_rng(3)
+    edge = [0.0, 1e-4, 9.99995e-5, 1e-5, 5e-7, 1e-7, 0.5, 1.5, 2.5, 1.234565, 12.34565, 123.4565,
+            1234.565, 12345.65, 123456.5, 123457.5, 999999.4, 999999.5, 999999.6, 1e6, 99999.95,
+            9.999995, 0.9999995, 100000.0, 0.000123, 0.00012345, 7.9999995, 0.0000995,
+            np.nan, np.inf, 1e300]
+    blocks = [np.array(edge + [-v for v in edge]).reshape(-1, 2),
+              rng.uniform(-200, 200, (300, 51)),
+              10 ** rng.uniform(-8, 8, (300, 9)) * rng.choice([-1, 1], (300, 9)),
+              np.array([[0.0]]), np.array([1.5, -2.5, 3.25])]
+    for scale in (1e6, 1e5, 1e4, 1e3, 1e2, 10.0, 1.0):
+        ties = rng.integers(-10 ** 7, 10 ** 7, 4000) * 10 + 5  # ...5 at every digit position
+        blocks += [(ties / scale).reshape(-1, 8), (rng.integers(-10 ** 9, 10 ** 9, 4000) / scale).reshape(-1, 8)]
+    for block in blocks:
+        assert bvh._format_rows(block) == _printf_rows(block)
+    # another precision takes the Python path, same text as savetxt's
+    assert bvh._format_rows(np.array([[1.2341, -0.5]]), 3) == "1.23 -0.5\n"
+
+
+def test_written_file_is_printf_text(tmp_path):
+    """A retargeted-size clip written to disk: the frame lines are exactly the %.6g text."""
+    m = bvh.read_bvh(f"{MOCAP}/cmu/09_01.bvh")
+    out = bvh.write_bvh(tmp_path / "o.bvh", m)
+    text = open(out).read()
+    assert text[text.index("Frame Time"):].split("\n", 1)[1] == _printf_rows(m.channel_data)

@@ -6,7 +6,7 @@ failing register raises, after undoing what was registered so far.
 """
 from .ordering import register_in_order, unregister_in_reverse
 from . import preferences, command_queue, props_retarget, props_nav, props_voice, properties
-from . import character, retarget, simulate, voice
+from . import character, retarget, simulate, scene_setup, voice
 
 _modules = (
     preferences,
@@ -18,6 +18,7 @@ _modules = (
     character,
     retarget,
     simulate,
+    scene_setup,
     voice,
 )
 

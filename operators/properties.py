@@ -1,7 +1,8 @@
-"""The two settings groups: ``Scene.voice_anim`` and ``Object.voice_anim``.
+"""The settings groups: ``Scene.voice_anim``, ``Object.voice_anim`` and ``Action.voice_anim``.
 
-One PropertyGroup per data-block type, each made of one sub-group per feature, so every
-setting of the add-on is found, and removed on unregister, in one place.
+One PropertyGroup per data-block type (Scene and Object made of one sub-group per feature; the
+Action one holds a clip's keyword), so every setting of the add-on is found, and removed on
+unregister, in one place.
 """
 import bpy
 from bpy.props import PointerProperty
@@ -9,7 +10,7 @@ from bpy.types import PropertyGroup
 
 from .command_queue import VoiceAnimCommandQueue
 from .props_nav import NavObjectSettings, NavSceneSettings
-from .props_retarget import RigObjectSettings, RetargetSceneSettings
+from .props_retarget import ClipActionSettings, RigObjectSettings, RetargetSceneSettings
 from .props_voice import VoiceSceneSettings
 
 
@@ -33,9 +34,11 @@ def register():
     _register_classes()
     bpy.types.Scene.voice_anim = PointerProperty(type=VoiceAnimSceneSettings, name="Voice Anim")
     bpy.types.Object.voice_anim = PointerProperty(type=VoiceAnimObjectSettings, name="Voice Anim")
+    bpy.types.Action.voice_anim = PointerProperty(type=ClipActionSettings, name="Voice Anim Clip")
 
 
 def unregister():
+    del bpy.types.Action.voice_anim
     del bpy.types.Object.voice_anim
     del bpy.types.Scene.voice_anim
     _unregister_classes()

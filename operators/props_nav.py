@@ -67,6 +67,26 @@ class NavObjectSettings(PropertyGroup):
         default=False)
 
 
+def _character_index_get(self) -> int:
+    """Row of the active object in ``scene.objects`` (the Characters list highlights it)."""
+    view_layer = bpy.context.view_layer
+    active = view_layer.objects.active if view_layer is not None else None
+    return self.id_data.objects.find(active.name) if active is not None else -1
+
+
+def _character_index_set(self, value: int) -> None:
+    """Clicking a row of the Characters list selects that character and makes it active."""
+    objects = self.id_data.objects
+    view_layer = bpy.context.view_layer
+    if view_layer is None or not 0 <= value < len(objects):
+        return
+    obj = objects[value]
+    for other in bpy.context.selected_objects:
+        other.select_set(False)
+    obj.select_set(True)
+    view_layer.objects.active = obj
+
+
 class NavSceneSettings(PropertyGroup):
     ground_object: PointerProperty(
         type=bpy.types.Object, poll=_poll_mesh, name="Ground",
@@ -137,8 +157,23 @@ class NavSceneSettings(PropertyGroup):
         name="Show Grid Overlay",
         description="Draw the grid, blocked cells and paths in the 3D viewport",
         default=False, update=_overlay_update)
+    character_index: IntProperty(
+        name="Character", description="The character list's active row: the active object",
+        get=_character_index_get, set=_character_index_set)
+    obstacles_collection: PointerProperty(
+        type=bpy.types.Collection, name="Obstacles",
+        description="Every object in this collection (and its children) blocks the characters; "
+                    "empty: the \"Voice Anim Obstacles\" collection, made when needed")
+    targets_collection: PointerProperty(
+        type=bpy.types.Collection, name="Targets",
+        description="Objects in this collection are places to go (\"go to <name>\"; the one "
+                    "named Target is \"the target\"); empty: the \"Voice Anim Targets\" collection")
     last_report: StringProperty(
         name="Last Run", description="Summary of the last Simulate or Bake run", default="")
+    run_report: StringProperty(
+        name="Run Report",
+        description="Per character, as JSON: path length, arrival frames, commands received and "
+                    "closest approaches of the last Simulate or Bake run", default="")
 
 
 classes = (NavObjectSettings, NavSceneSettings)

@@ -64,6 +64,8 @@ class RetargetSceneSettings(PropertyGroup):
                                       description="Rig joint -> source joint table")
     mapping_index: IntProperty(name="Active Row", description="Selected row of the mapping table",
                                default=0)
+    clip_index: IntProperty(name="Active Clip", description="Selected row of the Motion Library's "
+                                                             "clip list", default=0)
     mapping_source: StringProperty(
         name="Mapping Source",
         description="BVH file or armature the table was made for (auto-map reads it)")
@@ -88,5 +90,22 @@ class RetargetSceneSettings(PropertyGroup):
                          items=TIMING_MODES, default='SCENE')
 
 
-classes = (VoiceAnimMappingEntry, RigObjectSettings, RetargetSceneSettings)
+def _keyword_update(self, context):
+    """Keywords are spoken words: lower case, single spaces (what the grammar matches)."""
+    clean = " ".join(self.keyword.replace("_", " ").lower().split()).replace(" ", "_")
+    if clean != self.keyword:
+        self.keyword = clean
+
+
+class ClipActionSettings(PropertyGroup):
+    """``Action.voice_anim``: what the motion library knows about a clip."""
+
+    keyword: StringProperty(
+        name="Keyword",
+        description="The word that plays this clip: say or type it (\"dance\", \"play dance\"). "
+                    "idle, walk, run, turn_left and turn_right also drive locomotion",
+        default="", update=_keyword_update)
+
+
+classes = (VoiceAnimMappingEntry, RigObjectSettings, RetargetSceneSettings, ClipActionSettings)
 register, unregister = bpy.utils.register_classes_factory(classes)

@@ -210,6 +210,9 @@ def add_clip(obj, result, name: str, scene, source_path: str = "", update_durati
     start = scene.frame_start
     action = write_result_action(obj, result, name, start)
     action[RETARGETED_PROP] = True
+    clip = getattr(action, "voice_anim", None)   # None when used unregistered (the benchmark)
+    if clip is not None and not clip.keyword:
+        clip.keyword = default_keyword(source_path or name)
     if source_path:
         action["voice_anim_source"] = source_path
     metrics = clip_metrics_json(result)
@@ -226,6 +229,17 @@ def add_clip(obj, result, name: str, scene, source_path: str = "", update_durati
     if update_duration:
         scene.frame_end = max(scene.frame_end, start + result.n_frames - 1)
     return action
+
+
+def default_keyword(path: str) -> str:
+    """A clip's keyword from its file name when that is a word or two ("dance.bvh" -> "dance",
+    "Turn Left.bvh" -> "turn_left"); "" for names like "07_01" (edit it in the Motion Library)."""
+    import re
+    stem = os.path.splitext(os.path.basename(path))[0].strip().lower()
+    words = re.split(r"[\s_\-]+", stem)
+    if not stem or len(words) > 3 or not all(w.isalpha() for w in words):
+        return ""
+    return "_".join(words)
 
 
 def active_clip(obj):
@@ -480,33 +494,20 @@ class VOICEANIM_OT_import_bvh(_RetargetOptionsMixin, Operator, ImportHelper):
         return [self.filepath] if self.filepath else []
 
     def execute(self, context):
-        bvh, _, retarget, _, _, VoiceAnimError = _core()
-        scene = context.scene
         paths = self.paths()
         if not paths:
             self.report({'ERROR'}, "No BVH file chosen")
             return {'CANCELLED'}
         character = None
         done, failed = [], []
-        for path in paths:
-            label = os.path.basename(path)
-            try:
-                motion = bvh.read_bvh(path)
-                result = retarget.retarget(motion, self.mapping_for(context), self.retarget_options(scene))
-            except (VoiceAnimError, OSError) as exc:
-                text = str(exc)
-                self.report({'ERROR'}, text if label in text else f"{label}: {text}")
-                failed.append(label)
-                continue
-            if character is None:
-                character = find_character(context, create=True)
-            if self.timing == 'SET_SCENE':
-                set_scene_fps(scene, 1.0 / result.frame_time)
-            stem = os.path.splitext(label)[0]
-            action = add_clip(character, result, stem, scene, path, self.update_scene_duration)
-            for warning in result.warnings[:3]:
-                self.report({'WARNING'}, f"{label}: {warning}")
-            done.append(action.name)
+        wm = context.window_manager
+        wm.progress_begin(0, len(paths))   # status-bar progress over the files
+        try:
+            for i, path in enumerate(paths):
+                character = self._import_one(context, path, character, done, failed)
+                wm.progress_update(i + 1)
+        finally:
+            wm.progress_end()
         if character is None:
             return {'CANCELLED'}
         for obj in context.selected_objects:
@@ -519,6 +520,31 @@ class VOICEANIM_OT_import_bvh(_RetargetOptionsMixin, Operator, ImportHelper):
             msg += f"; {len(failed)} failed: {', '.join(failed)}"
         self.report({'WARNING'} if failed else {'INFO'}, msg)
         return {'FINISHED'}
+
+    def _import_one(self, context, path: str, character, done: list, failed: list):
+        """Retarget one file onto ``character`` (found or made at the first success); returns
+        the character. A failure is reported and listed in ``failed``; nothing is written."""
+        bvh, _, retarget, _, _, VoiceAnimError = _core()
+        scene = context.scene
+        label = os.path.basename(path)
+        try:
+            motion = bvh.read_bvh(path)
+            result = retarget.retarget(motion, self.mapping_for(context), self.retarget_options(scene))
+        except (VoiceAnimError, OSError) as exc:
+            text = str(exc)
+            self.report({'ERROR'}, text if label in text else f"{label}: {text}")
+            failed.append(label)
+            return character
+        if character is None:
+            character = find_character(context, create=True)
+        if self.timing == 'SET_SCENE':
+            set_scene_fps(scene, 1.0 / result.frame_time)
+        stem = os.path.splitext(label)[0]
+        action = add_clip(character, result, stem, scene, path, self.update_scene_duration)
+        for warning in result.warnings[:3]:
+            self.report({'WARNING'}, f"{label}: {warning}")
+        done.append(action.name)
+        return character
 
 
 class VOICEANIM_OT_retarget_armature(_RetargetOptionsMixin, Operator):

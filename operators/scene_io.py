@@ -49,8 +49,7 @@ def characters(scene) -> list:
     return sorted((o for o in scene.objects if _is_character(o)), key=lambda o: o.name)
 
 
-def _collection_objects(name: str, scene) -> list:
-    coll = bpy.data.collections.get(name)
+def _collection_objects(coll, scene) -> list:
     if coll is None:
         return []
     in_scene = set(scene.objects)
@@ -58,8 +57,9 @@ def _collection_objects(name: str, scene) -> list:
 
 
 def obstacles_collection(scene, create: bool = False):
-    """The "Voice Anim Obstacles" collection, linked to the scene; created when asked."""
-    coll = bpy.data.collections.get(OBSTACLES_COLLECTION)
+    """The scene's obstacles collection (the Scene panel's setting, else the "Voice Anim
+    Obstacles" collection), linked to the scene; created when asked."""
+    coll = nav_settings(scene).obstacles_collection or bpy.data.collections.get(OBSTACLES_COLLECTION)
     if coll is None and create:
         coll = bpy.data.collections.new(OBSTACLES_COLLECTION)
     if coll is not None and create and coll.name not in scene.collection.children \
@@ -69,11 +69,22 @@ def obstacles_collection(scene, create: bool = False):
 
 
 def obstacle_objects(scene) -> list:
-    return sorted(_collection_objects(OBSTACLES_COLLECTION, scene), key=lambda o: o.name)
+    return sorted(_collection_objects(obstacles_collection(scene), scene), key=lambda o: o.name)
+
+
+def targets_collection(scene, create: bool = False):
+    """The scene's targets collection (the Scene panel's setting, else "Voice Anim Targets")."""
+    coll = nav_settings(scene).targets_collection or bpy.data.collections.get(TARGETS_COLLECTION)
+    if coll is None and create:
+        coll = bpy.data.collections.new(TARGETS_COLLECTION)
+    if coll is not None and create and coll.name not in scene.collection.children \
+            and not any(coll.name in c.children for c in scene.collection.children_recursive):
+        scene.collection.children.link(coll)
+    return coll
 
 
 def target_objects(scene) -> list:
-    found = {o.name: o for o in _collection_objects(TARGETS_COLLECTION, scene)}
+    found = {o.name: o for o in _collection_objects(targets_collection(scene), scene)}
     for obj in scene.objects:
         if obj.voice_anim.nav.is_target:
             found[obj.name] = obj

@@ -21,7 +21,7 @@ go into a new action ("<name> Navigation"; a later run replaces it). Undo (the o
 REGISTER/UNDO) brings everything back too, and "Restore Action Before Run" un-parks it.
 
 Clips (armature characters with a "Hip" bone): for each clip keyword the session uses an action
-tagged ``action["voice_anim_clip"] = keyword`` (or named after the keyword), else it converts the
+tagged ``action.voice_anim.keyword = keyword`` (or named after the keyword), else it converts the
 built-in CMU library clip (``voice_anim/library``) once per file. It plays an in-place copy (the
 root bone's straight-line travel removed; its slope is the clip's root speed) as NLA strips on
 two alternating tracks with blend in/out, scaled so that the clip's root speed times the
@@ -36,6 +36,7 @@ same session frame by frame with no window, which is how headless runs and tests
 """
 from __future__ import annotations
 
+import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -57,6 +58,7 @@ ROOT_BONE = "Hip"
 TRACK_BEFORE = "Voice Anim: before navigation"
 TRACK_CLIPS = ("Voice Anim Locomotion A", "Voice Anim Locomotion B")
 BLEND_FRAMES = 4.0
+OBSTACLE_MATERIAL = "Voice Anim Obstacle"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -220,8 +222,15 @@ def _root_location_curves(action):
     return [fc for fc in bag.fcurves if fc.data_path == path] if bag is not None else []
 
 
+def clip_keyword(action) -> str:
+    """The keyword an Action plays (``Action.voice_anim.keyword``; older files: the
+    ``"voice_anim_clip"`` custom property)."""
+    settings = getattr(action, "voice_anim", None)
+    return (settings.keyword if settings is not None else "") or action.get(CLIP_TAG_PROP, "")
+
+
 def _find_clip_source(keyword: str):
-    tagged = [a for a in bpy.data.actions if a.get(CLIP_TAG_PROP) == keyword
+    tagged = [a for a in bpy.data.actions if clip_keyword(a) == keyword
               and not a.get(IN_PLACE_PROP)]
     if tagged:
         return tagged[0]
@@ -251,7 +260,7 @@ def library_clip_source(keyword: str, character):
                               compute_metrics=False, rest="bind")
     result = retarget(library.load_clip(keyword), "auto", options)
     action = write_result_action(character, result, f"Library {keyword}", frame_start=1)
-    action[CLIP_TAG_PROP] = keyword
+    action.voice_anim.keyword = keyword
     action["voice_anim_library"] = True
     return action
 
@@ -259,7 +268,7 @@ def library_clip_source(keyword: str, character):
 def in_place_clip(keyword: str, fps: float, character=None) -> ClipAction | None:
     """The clip action for ``keyword`` with its root travel removed, or None when there is none.
 
-    The source is an action tagged ``action["voice_anim_clip"] = keyword`` (or named after the
+    The source is an action tagged ``action.voice_anim.keyword = keyword`` (or named after the
     keyword). The copy subtracts the straight-line trend of the root bone's location curves (the
     travel), keeping the bob and sway; the trend's slope is the clip's root speed, which the
     stride-matched playback rate divides by.
@@ -312,6 +321,8 @@ class _Record:
     clips: list = field(default_factory=list)
     rates: list = field(default_factory=list)
     speeds: list = field(default_factory=list)
+    statuses: list = field(default_factory=list)
+    commands: list = field(default_factory=list)   # (frame, command dict) it received
 
 
 def _dataclass_kwargs(cls, values: dict) -> dict:
@@ -342,6 +353,8 @@ class SimulationSession:
         self.fps = scene.render.fps / scene.render.fps_base
         self._geometry = None
         self.finished = False
+        self.obstacle_spans: list = []               # report.ObstacleSpan, in the order seen
+        self.report: list = []                       # report.CharacterReport after finish()
 
     # -- helpers ------------------------------------------------------------------------------
     def _objects(self):
@@ -418,6 +431,8 @@ class SimulationSession:
             self.sim.add_character(obj.name, position[:2], heading)
         self.sim.set_obstacles(self._obstacle_specs())
         self.sim.set_targets(scene_io.gather_targets(scene))
+        for footprint in scene_io.gather_obstacles(scene):
+            self._span_open(footprint, None)
 
         # Start goals, as if the commands had been given before the first frame.
         goals = [(i, o.voice_anim.nav.goal) for i, o in enumerate(chars, 1) if o.voice_anim.nav.goal]
@@ -460,6 +475,18 @@ class SimulationSession:
         self.actions[obj.name] = action.name
         self.records[obj.name] = _Record()
 
+    # -- obstacle spans (for the run report) --------------------------------------------------
+    def _span_open(self, footprint, frame) -> None:
+        from ..voice_anim.report import ObstacleSpan
+        self.obstacle_spans.append(ObstacleSpan(footprint.name, footprint.center, footprint.size,
+                                                footprint.angle, first_frame=frame))
+
+    def _span_close(self, name: str) -> None:
+        for span in reversed(self.obstacle_spans):
+            if span.name == name and span.last_frame is None:
+                span.last_frame = self.current_frame - 1
+                return
+
     # -- commands -----------------------------------------------------------------------------
     def _apply_core(self, command: dict) -> str:
         from ..voice_anim.errors import PlannerError
@@ -481,6 +508,9 @@ class SimulationSession:
         obj = make_obstacle_cube(self.scene, (x, y, z + size / 2.0), size)
         obj.voice_anim.nav.spawned_by_command = True
         _appear_at(obj, self.current_frame, self.scene.frame_start)
+        from ..voice_anim.report import ObstacleSpan
+        self.obstacle_spans.append(ObstacleSpan(obj.name, (x, y), (size, size), 0.0,
+                                                first_frame=self.current_frame))
         self.spawned.append(obj.name)
         self.history.append(("add", obj.name))
         return f"added obstacle {obj.name} at ({x:.2f}, {y:.2f})"
@@ -502,6 +532,7 @@ class SimulationSession:
         obj = present[name]
         for coll in list(obj.users_collection):
             coll.objects.unlink(obj)
+        self._span_close(name)
         self.removed[name] = obj.name
         self.history.append(("remove", name))
         return f"removed obstacle {name}"
@@ -513,6 +544,7 @@ class SimulationSession:
                 obj = bpy.data.objects.get(name)
                 if obj is not None:
                     _delete_spawned(obj)
+                self._span_close(name)
                 if name in self.spawned:
                     self.spawned.remove(name)
                 return f"undid: added obstacle {name}"
@@ -520,6 +552,7 @@ class SimulationSession:
             obj = bpy.data.objects.get(name)
             if obj is not None:
                 scene_io.obstacles_collection(self.scene, create=True).objects.link(obj)
+                self._span_open(scene_io.obstacle_footprint(obj), self.current_frame)
             return f"undid: removed obstacle {name}"
         if self.history:
             self.history.pop()
@@ -558,6 +591,10 @@ class SimulationSession:
         self.current_frame = frame
         for command in pop_due(scene, frame):
             self.handle_command(command)
+            for number in self.sim.selected:   # who it went to (after a select: the selected)
+                name = self.character_names[number - 1]
+                if name in self.records:
+                    self.records[name].commands.append((frame, dict(command)))
         self.sim.set_obstacles(self._obstacle_specs())
         self.sim.set_targets(scene_io.gather_targets(scene))
         states = self.sim.step(steps / self.fps)
@@ -578,6 +615,7 @@ class SimulationSession:
             record.clips.append(str(state.clip))
             record.rates.append(float(state.clip_rate))
             record.speeds.append(float(state.speed))
+            record.statuses.append(state.status or "")
             nav = obj.voice_anim.nav
             if nav.status != state.status:
                 nav.status = state.status or ""
@@ -657,13 +695,27 @@ class SimulationSession:
         self.replaced.clear()
         self.finished = True
         summary = self.summary()
-        scene_io.nav_settings(self.scene).last_report = summary[:1000]
+        settings = scene_io.nav_settings(self.scene)
+        settings.last_report = summary[:1000]
+        self.report = self.run_report()
+        settings.run_report = json.dumps([r.to_dict() for r in self.report])
         for name in self.removed:   # removed obstacles go for good once the run is kept
             obj = bpy.data.objects.get(name)
             if obj is not None and not obj.users_collection:
                 bpy.data.objects.remove(obj)
         self.removed.clear()
         return summary
+
+    def run_report(self) -> list:
+        """Per character: path length, arrivals, commands, closest approaches
+        (:mod:`voice_anim.report`)."""
+        from ..voice_anim.report import CharacterTrack, run_report
+        tracks = [CharacterTrack(name, np.array(r.frames, dtype=int),
+                                 np.array(r.positions, dtype=float).reshape(-1, 3),
+                                 list(r.statuses), list(r.commands))
+                  for name, r in ((n, self.records[n]) for n in self.character_names
+                                  if n in self.records)]
+        return run_report(tracks, self.obstacle_spans)
 
     def summary(self) -> str:
         """One line: how many characters and frames, and what each character ended up doing
@@ -783,7 +835,14 @@ def make_obstacle_cube(scene, location, size: float):
     obj.location = location
     obj.display_type = 'SOLID'
     obj.color = (0.8, 0.25, 0.1, 1.0)
+    mat = bpy.data.materials.get(OBSTACLE_MATERIAL) or bpy.data.materials.new(OBSTACLE_MATERIAL)
+    mat.diffuse_color = (0.8, 0.25, 0.1, 1.0)   # what Solid shading and Workbench renders show
+    mesh.materials.append(mat)
     scene_io.obstacles_collection(scene, create=True).objects.link(obj)
+    # matrix_world follows location only at the next depsgraph update; the footprint is read
+    # this frame, so set it now
+    from mathutils import Matrix
+    obj.matrix_world = Matrix.Translation(location)
     return obj
 
 
@@ -918,11 +977,14 @@ class VOICEANIM_OT_bake_simulation(bpy.types.Operator):
                                    "Character, or tick Navigating Character on an armature/empty")
             return {'CANCELLED'}
         session = SimulationSession(scene, live=False)
+        wm = context.window_manager
+        wm.progress_begin(start, end + 1)   # the status-bar progress (a no-op headless)
         try:
             session.begin(context)
             for frame in range(start, end + 1):
                 scene.frame_set(frame)
                 session.step_frame(context, frame)
+                wm.progress_update(frame)
             summary = session.finish()
         except VoiceAnimError as err:
             session.restore()
@@ -931,6 +993,8 @@ class VOICEANIM_OT_bake_simulation(bpy.types.Operator):
         except Exception:
             session.restore()
             raise
+        finally:
+            wm.progress_end()
         scene.frame_set(start)
         _report_messages(self, session)
         self.report({'INFO'}, summary)
@@ -1054,8 +1118,73 @@ class VOICEANIM_OT_restore_previous_action(bpy.types.Operator):
         return {'FINISHED'}
 
 
+def clear_baked(obj) -> bool:
+    """Remove what navigation runs keyed on ``obj``: its run action and the clip strips; give it
+    back the action it had before the first run. True when there was something to clear."""
+    anim = obj.animation_data
+    if anim is None:
+        return False
+    cleared = False
+    ours = anim.action if anim.action is not None and anim.action.get("voice_anim_navigation") \
+        else None
+    for track in list(anim.nla_tracks):
+        if track.name in TRACK_CLIPS or track.name == TRACK_BEFORE:
+            anim.nla_tracks.remove(track)
+            cleared = True
+    if ours is not None:
+        anim.action = None
+        if ours.users == 0:
+            bpy.data.actions.remove(ours)
+        cleared = True
+    name = obj.voice_anim.nav.previous_action
+    previous = bpy.data.actions.get(name) if name else None
+    if previous is not None:
+        anim.action = previous
+    obj.voice_anim.nav.previous_action = ""
+    if cleared:
+        obj.voice_anim.nav.status = ""
+        if CLIP_RATE_PROP in obj.keys():
+            del obj[CLIP_RATE_PROP]
+    return cleared
+
+
+class VOICEANIM_OT_clear_baked(bpy.types.Operator):
+    """Remove the keys and clip strips of the last Simulate or Bake run from the characters
+    (their earlier actions come back) and the obstacles that commands added during the run"""
+
+    bl_idname = "voiceanim.clear_baked"
+    bl_label = "Clear Baked Keys"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    only_selected: BoolProperty(name="Only Selected",
+                                description="Clear the selected characters only (else all "
+                                            "characters of the scene)", default=False)
+    remove_spawned: BoolProperty(name="Remove Added Obstacles",
+                                 description="Also delete the obstacles that \"add an obstacle\" "
+                                             "commands created during runs", default=True)
+
+    def execute(self, context):
+        scene = context.scene
+        chars = scene_io.characters(scene)
+        if self.only_selected:
+            chars = [o for o in chars if o.select_get()]
+        count = sum(clear_baked(obj) for obj in chars)
+        removed = 0
+        if self.remove_spawned and not self.only_selected:
+            for obj in list(scene_io.obstacle_objects(scene)):
+                if obj.voice_anim.nav.spawned_by_command:
+                    _delete_spawned(obj)
+                    removed += 1
+        settings = scene_io.nav_settings(scene)
+        if count and not self.only_selected:
+            settings.last_report, settings.run_report = "", ""
+        self.report({'INFO'}, f"cleared the baked keys of {count} character(s)"
+                              + (f", removed {removed} added obstacle(s)" if removed else ""))
+        return {'FINISHED'}
+
+
 classes = (VOICEANIM_OT_bake_simulation, VOICEANIM_OT_simulate,
-           VOICEANIM_OT_restore_previous_action)
+           VOICEANIM_OT_restore_previous_action, VOICEANIM_OT_clear_baked)
 _register_classes, _unregister_classes = bpy.utils.register_classes_factory(classes)
 
 

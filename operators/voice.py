@@ -67,33 +67,24 @@ def level_meter(rms: float, floor_db: float = -60.0) -> float:
 MAX_RUNTIME_WORDS = 3  # longer object/action names would only add confusable phrases
 
 
-def library_clip_keywords() -> list[str]:
-    """Keywords of the built-in motion library (``voice_anim/library/index.json``)."""
-    from pathlib import Path
-
-    index = Path(__file__).resolve().parent.parent / "voice_anim" / "library" / "index.json"
-    try:
-        clips = json.loads(index.read_text(encoding="utf-8")).get("clips", [])
-    except (OSError, ValueError):
-        return []
-    return [c["keyword"] for c in clips if isinstance(c, dict) and c.get("keyword")]
-
-
 def runtime_vocabulary(scene) -> tuple[list[str], list[str]]:
     """Scene object names and motion clip names that join the grammar at run time.
 
-    Clips: the motion library's keywords and the names of the file's Actions (retargeted
-    clips). Names longer than ``MAX_RUNTIME_WORDS`` spoken words are left out.
+    Clips: the built-in motion library's keywords and the keywords of the file's clips
+    (``Action.voice_anim.keyword``, editable in the Motion Library panel). Names longer than
+    ``MAX_RUNTIME_WORDS`` spoken words are left out.
     """
+    from ..voice_anim import library
     from ..voice_anim.grammar import spoken_form
+    from .simulate import clip_keyword
 
     def short(name):
         spoken = spoken_form(name)
         return bool(spoken) and len(spoken.split()) <= MAX_RUNTIME_WORDS
 
     names = sorted({obj.name for obj in scene.objects if short(obj.name)})
-    clips = set(library_clip_keywords())
-    clips.update(a.name for a in bpy.data.actions if not a.name.startswith(".") and short(a.name))
+    clips = set(library.keywords())
+    clips.update(k for k in (clip_keyword(a) for a in bpy.data.actions) if k and short(k))
     return names, sorted(clips)
 
 

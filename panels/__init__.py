@@ -3,9 +3,10 @@
 The parent panel registers first; feature sub-panels hang under it via ``bl_parent_id``.
 """
 from ..operators.ordering import register_in_order, unregister_in_reverse
-from . import main, retarget, navigation, voice
+from . import main, characters, retarget, navigation, voice, simulate
 
-_modules = (main, retarget, navigation, voice)
+# The workflow, top to bottom: Characters, Motion Library, Scene, Voice, Simulate.
+_modules = (main, characters, retarget, navigation, voice, simulate)
 
 
 def register():

@@ -1,4 +1,8 @@
-"""The parent "Voice Anim" panel in the 3D viewport sidebar."""
+"""The parent "Voice Anim" panel in the 3D viewport sidebar, and the mixin of its sub-panels.
+
+The sub-panels follow the workflow, top to bottom: Characters, Motion Library, Scene, Voice,
+Simulate (``bl_order``).
+"""
 import bpy
 
 
@@ -14,8 +18,16 @@ class VOICEANIM_PT_main(VoiceAnimPanel, bpy.types.Panel):
     bl_label = "Voice Anim"
 
     def draw(self, context):
-        layout = self.layout
-        layout.operator("voiceanim.add_character", icon='ARMATURE_DATA')
+        from ..operators import scene_io
+        from ..operators.voice import controller
+
+        scene = context.scene
+        chars = len(scene_io.characters(scene))
+        listening = controller.listening and scene.voice_anim.voice.listening
+        row = self.layout.row()
+        row.label(text=f"{chars} character{'s' if chars != 1 else ''}", icon='ARMATURE_DATA')
+        row.label(text="Listening" if listening else "Not listening",
+                  icon='REC' if listening else 'PAUSE')
 
 
 classes = (VOICEANIM_PT_main,)

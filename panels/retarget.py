@@ -1,4 +1,5 @@
-"""Sidebar "Retarget" sub-panel (+ its "Mapping" child): import, retarget, mapping table, export.
+"""Sidebar "Motion Library" sub-panel (+ "Retarget Settings" and "Mapping"): import and retarget
+BVH files, the clips with their keywords, the mapping table, export.
 
 Only draws; every action is an operator of ``operators/retarget.py``. The mapping table is
 ``Scene.voice_anim.retarget.mapping_items`` shown in a UIList (rig joint -> editable source
@@ -45,30 +46,49 @@ class VOICEANIM_UL_mapping(UIList):
                    icon='NONE' if item.source else 'ERROR')
 
 
+def is_clip(action) -> bool:
+    """Clips the Motion Library lists: retargeted or built-in clips, or any Action with a keyword
+    (not the in-place copies and root keys that navigation runs make)."""
+    from ..operators.retarget import RETARGETED_PROP
+    from ..operators.simulate import IN_PLACE_PROP, clip_keyword
+    if action.get(IN_PLACE_PROP) or action.get("voice_anim_navigation"):
+        return False
+    return bool(action.get(RETARGETED_PROP) or action.get("voice_anim_library")
+                or clip_keyword(action))
+
+
+class VOICEANIM_UL_clips(UIList):
+    """Motion clips and the keyword that plays each (click a keyword to edit it)"""
+
+    def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index=0):
+        row = layout.row(align=True)
+        split = row.split(factor=0.5)
+        split.label(text=item.name, icon='ACTION')
+        split.prop(item.voice_anim, "keyword", text="", emboss=True,
+                   icon='NONE' if item.voice_anim.keyword else 'QUESTION')
+
+    def filter_items(self, context, data, propname):
+        actions = getattr(data, propname)
+        flags = [self.bitflag_filter_item if is_clip(a) else 0 for a in actions]
+        return flags, []
+
+
 class VOICEANIM_PT_retarget(VoiceAnimPanel, Panel):
-    bl_label = "Retarget"
+    bl_label = "Motion Library"
     bl_parent_id = "VOICEANIM_PT_main"
-    bl_options = {'DEFAULT_CLOSED'}
+    bl_order = 2
 
     def draw(self, context):
         layout = self.layout
         settings = context.scene.voice_anim.retarget
         obj = context.active_object
         col = layout.column(align=True)
-        col.operator("voiceanim.import_bvh", icon='IMPORT')
+        col.operator("voiceanim.import_bvh", text="Import and Retarget BVH...", icon='IMPORT')
         col.operator("voiceanim.retarget_armature", icon='ARMATURE_DATA')
-        box = layout.box()
-        box.label(text="Defaults", icon='PREFERENCES')
-        box.prop(settings, "mapping_mode")
-        if settings.mapping_mode == 'PRESET':
-            box.prop(settings, "preset")
-        elif settings.mapping_mode == 'JSON':
-            box.prop(settings, "mapping_file")
-        box.prop(settings, "timing")
-        row = box.row(align=True)
-        row.prop(settings, "ik_legs", toggle=True)
-        row.prop(settings, "foot_lock", toggle=True)
-        row.prop(settings, "ik_arms", toggle=True)
+        col.operator("voiceanim.load_library", icon='ASSET_MANAGER')
+        layout.label(text="Clips and their keywords:")
+        layout.template_list("VOICEANIM_UL_clips", "", bpy.data, "actions", settings,
+                             "clip_index", rows=4)
         if _is_character(obj):
             box = layout.box()
             box.label(text=obj.name, icon='OUTLINER_OB_ARMATURE')
@@ -85,6 +105,26 @@ class VOICEANIM_PT_retarget(VoiceAnimPanel, Panel):
             row = box.row(align=True)
             row.operator("voiceanim.export_clip_bvh", text="Export BVH", icon='EXPORT')
             row.operator("voiceanim.export_clip_fbx", text="Export FBX", icon='EXPORT')
+
+
+class VOICEANIM_PT_retarget_settings(VoiceAnimPanel, Panel):
+    bl_label = "Retarget Settings"
+    bl_parent_id = "VOICEANIM_PT_retarget"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    def draw(self, context):
+        layout = self.layout
+        settings = context.scene.voice_anim.retarget
+        layout.prop(settings, "mapping_mode")
+        if settings.mapping_mode == 'PRESET':
+            layout.prop(settings, "preset")
+        elif settings.mapping_mode == 'JSON':
+            layout.prop(settings, "mapping_file")
+        layout.prop(settings, "timing")
+        row = layout.row(align=True)
+        row.prop(settings, "ik_legs", toggle=True)
+        row.prop(settings, "foot_lock", toggle=True)
+        row.prop(settings, "ik_arms", toggle=True)
 
 
 class VOICEANIM_PT_retarget_mapping(VoiceAnimPanel, Panel):
@@ -112,5 +152,6 @@ class VOICEANIM_PT_retarget_mapping(VoiceAnimPanel, Panel):
         row.operator("voiceanim.mapping_save", icon='FILE_TICK')
 
 
-classes = (VOICEANIM_UL_mapping, VOICEANIM_PT_retarget, VOICEANIM_PT_retarget_mapping)
+classes = (VOICEANIM_UL_mapping, VOICEANIM_UL_clips, VOICEANIM_PT_retarget,
+           VOICEANIM_PT_retarget_settings, VOICEANIM_PT_retarget_mapping)
 register, unregister = bpy.utils.register_classes_factory(classes)

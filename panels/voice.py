@@ -39,6 +39,7 @@ class VOICEANIM_UL_voice_history(UIList):
 class VOICEANIM_PT_voice(VoiceAnimPanel, Panel):
     bl_label = "Voice"
     bl_parent_id = "VOICEANIM_PT_main"
+    bl_order = 4
 
     def draw(self, context):
         from ..operators.model_download import downloads

@@ -19,6 +19,8 @@ import pytest
 from voice_anim import bvh, retarget
 from voice_anim.rig import RIG
 
+from ui_check import CheckingLayout
+
 C = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # Y-up -> Z-up
 RUN = "cmu/09_03.bvh"  # 129 frames, 120 fps
 WALK = "cmu/02_01.bvh"
@@ -404,36 +406,6 @@ def test_write_fcurves_bulk_roundtrip(blender, addon):
     np.testing.assert_allclose(tuple(obj.location), values[4], atol=1e-5)
 
 
-class _CheckingLayout:
-    """Stands in for UILayout (none exists without a window) and checks what a draw() asks for:
-    every property exists on its data, every operator is registered, every list is real."""
-
-    def __init__(self, bpy, log):
-        self.bpy, self.log = bpy, log
-
-    def _child(self, *args, **kwargs):
-        return self
-
-    column = row = box = split = _child
-
-    def label(self, text="", icon='NONE'):
-        self.log.append(("label", text))
-
-    def prop(self, data, name, **kwargs):
-        assert name in data.bl_rna.properties, f"{type(data).__name__} has no property {name!r}"
-        self.log.append(("prop", name))
-
-    def operator(self, idname, **kwargs):
-        mod, op = idname.split(".")
-        assert hasattr(self.bpy.types, f"{mod.upper()}_OT_{op}"), f"operator {idname} not registered"
-        self.log.append(("operator", idname))
-
-    def template_list(self, list_type, list_id, data, prop, active_data, active_prop, **kwargs):
-        assert hasattr(self.bpy.types, list_type)
-        assert prop in data.bl_rna.properties and active_prop in active_data.bl_rna.properties
-        self.log.append(("list", prop))
-
-
 def test_panels_draw_real_properties_and_operators(blender, mocap):
     from types import SimpleNamespace
     bpy = blender
@@ -443,22 +415,23 @@ def test_panels_draw_real_properties_and_operators(blender, mocap):
     bpy.ops.voiceanim.mapping_auto()
     for mode in ('AUTO', 'PRESET', 'JSON', 'TABLE'):
         settings.mapping_mode = mode
-        for panel in (bpy.types.VOICEANIM_PT_retarget, bpy.types.VOICEANIM_PT_retarget_mapping):
+        for panel in (bpy.types.VOICEANIM_PT_retarget, bpy.types.VOICEANIM_PT_retarget_settings,
+                      bpy.types.VOICEANIM_PT_retarget_mapping):
             log = []
-            panel.draw(SimpleNamespace(layout=_CheckingLayout(bpy, log)), bpy.context)
+            panel.draw(SimpleNamespace(layout=CheckingLayout(bpy, log)), bpy.context)
             assert log
     log = []
-    bpy.types.VOICEANIM_PT_retarget.draw(SimpleNamespace(layout=_CheckingLayout(bpy, log)), bpy.context)
+    bpy.types.VOICEANIM_PT_retarget.draw(SimpleNamespace(layout=CheckingLayout(bpy, log)), bpy.context)
     labels = " ".join(text for kind, text in log if kind == "label")
     assert "09_03" in labels and "Bone direction error" in labels
     assert ("operator", "voiceanim.export_clip_fbx") in log
     log = []
-    bpy.types.VOICEANIM_PT_retarget_mapping.draw(SimpleNamespace(layout=_CheckingLayout(bpy, log)),
+    bpy.types.VOICEANIM_PT_retarget_mapping.draw(SimpleNamespace(layout=CheckingLayout(bpy, log)),
                                                 bpy.context)
     assert ("list", "mapping_items") in log
     log = []
     row = settings.mapping_items[RIG.index("Left_Shin")]
-    bpy.types.VOICEANIM_UL_mapping.draw_item(None, bpy.context, _CheckingLayout(bpy, log), settings,
+    bpy.types.VOICEANIM_UL_mapping.draw_item(None, bpy.context, CheckingLayout(bpy, log), settings,
                                              row, 'NONE', settings, "mapping_index")
     assert log == [("label", "Left_Shin"), ("prop", "source")]
 
@@ -495,7 +468,7 @@ def test_operator_option_drawing_uses_real_properties(blender):
         for mode in ('AUTO', 'PRESET', 'JSON', 'TABLE'):
             log = []
             fake_self = SimpleNamespace(bl_rna=op.get_rna_type(), mapping_mode=mode)
-            cls.draw_options(fake_self, _CheckingLayout(bpy, log))
+            cls.draw_options(fake_self, CheckingLayout(bpy, log))
             drawn = {name for kind, name in log if kind == "prop"}
             assert {"mapping_mode", "units", "up", "rest", "timing", "ik_legs", "foot_lock"} <= drawn
             assert ("preset" in drawn) == (mode == 'PRESET')

@@ -456,7 +456,7 @@ def test_library_walk_is_stride_matched_no_foot_sliding(blender, addon):
     assert bpy.ops.voiceanim.bake_simulation() == {'FINISHED'}
     strips = [s for t in hero.animation_data.nla_tracks if t.name in sim_mod.TRACK_CLIPS
               for s in t.strips]
-    walk = [s for s in strips if s.action.get(sim_mod.CLIP_TAG_PROP) == "walk"]
+    walk = [s for s in strips if sim_mod.clip_keyword(s.action) == "walk"]
     assert walk and walk[0].action.get("voice_anim_library") and walk[0].scale > 1.2
     fps = scene.render.fps / scene.render.fps_base
     frames = range(10, 110)

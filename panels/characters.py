@@ -1,0 +1,78 @@
+"""The "Characters" sub-panel: add, list and select characters; each one's clip and speed."""
+import bpy
+from bpy.types import Panel, UIList
+
+from .main import VoiceAnimPanel
+
+
+def _clip_label(obj) -> str:
+    """What the character plays: the simulation's clip, else its active retargeted clip."""
+    nav = obj.voice_anim.nav
+    if nav.clip:
+        return nav.clip
+    from ..operators.retarget import active_clip
+    clip = active_clip(obj) if obj.type == 'ARMATURE' else None
+    return clip.name if clip is not None else "-"
+
+
+class VOICEANIM_UL_characters(UIList):
+    """The scene's Voice Anim characters, in command order (character 1, 2, ...)"""
+
+    def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index=0):
+        from ..operators import scene_io
+        chars = scene_io.characters(context.scene)
+        number = chars.index(item) + 1 if item in chars else 0
+        row = layout.row(align=True)
+        row.label(text=f"{number}. {item.name}",
+                  icon='ARMATURE_DATA' if item.type == 'ARMATURE' else 'EMPTY_AXIS')
+        row.label(text=_clip_label(item), icon='ACTION')
+        row.label(text=f"{item.voice_anim.nav.speed:.2f} m/s")
+
+    def filter_items(self, context, data, propname):
+        from ..operators import scene_io
+        objects = getattr(data, propname)
+        chars = scene_io.characters(context.scene)
+        rank = {obj.name: i for i, obj in enumerate(chars)}
+        flags = [self.bitflag_filter_item if obj.name in rank else 0 for obj in objects]
+        # display order = command order; non-characters (filtered out) go last
+        by_rank = sorted(range(len(objects)), key=lambda i: rank.get(objects[i].name, len(rank) + i))
+        order = [0] * len(objects)
+        for position, i in enumerate(by_rank):
+            order[i] = position
+        return flags, order
+
+
+class VOICEANIM_PT_characters(VoiceAnimPanel, Panel):
+    bl_label = "Characters"
+    bl_parent_id = "VOICEANIM_PT_main"
+    bl_order = 1
+
+    def draw(self, context):
+        from ..operators import scene_io
+
+        layout = self.layout
+        scene = context.scene
+        layout.operator("voiceanim.add_character", icon='ADD')
+        chars = scene_io.characters(scene)
+        if not chars:
+            layout.label(text="No characters yet: add one", icon='INFO')
+        else:
+            layout.template_list("VOICEANIM_UL_characters", "", scene, "objects",
+                                 scene.voice_anim.nav, "character_index", rows=3)
+        obj = context.active_object
+        if obj is None or obj.type not in {'ARMATURE', 'EMPTY'}:
+            return
+        box = layout.box()
+        box.prop(obj.voice_anim.nav, "is_character")
+        if obj in chars:
+            nav = obj.voice_anim.nav
+            box.prop(nav, "goal")
+            if nav.status:
+                box.label(text=nav.status[:80], icon='ERROR' if "unreachable" in nav.status
+                          or "stuck" in nav.status else 'INFO')
+            if nav.previous_action:
+                box.operator("voiceanim.restore_previous_action", icon='LOOP_BACK')
+
+
+classes = (VOICEANIM_UL_characters, VOICEANIM_PT_characters)
+register, unregister = bpy.utils.register_classes_factory(classes)

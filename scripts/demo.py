@@ -1,23 +1,37 @@
 """``./run demo``: the main job, end to end, headless.
 
-1. Builds the extension zip and installs it into an isolated Blender profile (``out/profile``),
-   the way a user installs it.
-2. Builds a scene: a ground with a ramp, three Voice Anim characters, a target.
-3. Speaks commands with espeak-ng, recognizes them offline, and queues them with typed ones.
-4. Bakes the simulation (the same stepping code the live modal operator runs).
-5. Renders frames with Workbench and saves ``out/demo.blend``; prints what it did.
+    ./run demo [--script FILE.json] [--out DIR] [--renders N]
+
+1. Reads and checks the script (``demo/script.json`` unless ``--script``): the scene and what
+   is said to it at which frame. A bad script stops here with the file and line at fault.
+2. Builds the extension zip and installs it into an isolated Blender profile, the way a user
+   installs it.
+3. Builds the scene: a ground with a ramp, the characters (with the built-in CMU clips), the
+   targets and obstacles.
+4. Recognizes the script's recordings offline (typed commands go the same way) and queues every
+   command at its frame.
+5. Bakes the simulation (the stepping code the live modal operator runs).
+6. Writes ``demo.blend``, ``preview.gif`` (Workbench), ``contact_sheet.png``, ``paths.png``
+   (top view) and ``summary.json``, and prints per character: path length, the frame it
+   arrived, the commands it got, its closest approach to other characters and to obstacles.
+
+Everything is written into a temporary folder next to ``--out`` and moved into place at the
+end: a failed run leaves the previous ``out/`` as it was.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "out"
+DEFAULT_SCRIPT = ROOT / "demo" / "script.json"
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 
@@ -26,22 +40,99 @@ def log(msg: str) -> None:
     print(f"[demo] {msg}", flush=True)
 
 
+def _replace_dir(new: Path, old: Path) -> None:
+    """Move ``new`` to ``old``'s place; the previous ``old`` goes only once ``new`` is there."""
+    if old.exists():
+        parked = old.with_name(f".{old.name}.old-{os.getpid()}")
+        old.rename(parked)
+        new.rename(old)
+        shutil.rmtree(parked, ignore_errors=True)
+    else:
+        new.rename(old)
+
+
+def _summary_lines(summary: dict) -> list[str]:
+    lines = []
+    for r in summary["characters"]:
+        arrived = ", ".join(f"{where} at frame {frame}" for frame, where in r["arrivals"])
+        said = "; ".join(f"{c['frame']}: " + " ".join(str(v) for v in c["command"].values())
+                         for c in r["commands"])
+        sep = r["closest_character"]
+        obst = r["closest_obstacle"]
+        lines.append(f"{r['name']}: path {r['path_length']:.1f} m, arrived "
+                     f"{arrived or 'nowhere'} (now: {r['final_status']})")
+        lines.append(f"    commands: {said or 'none'}")
+        lines.append("    closest: " + (f"{sep:.2f} m from {r['closest_character_name']}"
+                                         if sep is not None else "no other character") + ", "
+                     + (f"{obst:.2f} m from obstacle {r['closest_obstacle_name']}"
+                        if obst is not None else "no obstacles"))
+    radius = summary["radius"]
+    seps = [r["closest_character"] for r in summary["characters"] if r["closest_character"] is not None]
+    obst = [r["closest_obstacle"] for r in summary["characters"] if r["closest_obstacle"] is not None]
+    if seps:
+        ok = min(seps) >= 2 * radius - 1e-3
+        lines.append(f"closest two characters came: {min(seps):.2f} m apart (discs of radius "
+                     f"{radius:.2f} m: {'no collision' if ok else 'COLLISION'})")
+    if obst:
+        ok = min(obst) >= radius - 1e-3
+        lines.append(f"closest to an obstacle: {min(obst):.2f} m from its edge "
+                     f"({'clear' if ok else 'INSIDE THE DISC'})")
+    heard = [c for c in summary["commands"] if "recognized" in c]
+    if heard:
+        lines.append(f"recognized {sum(c['recognized'] for c in heard)} of {len(heard)} "
+                     f"recordings; the others were typed")
+    return lines
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--frames", type=int, default=300, help="frames to bake")
-    parser.add_argument("--renders", type=int, default=4, help="number of frames to render")
-    parser.add_argument("--out", default=str(OUT), help="output folder")
+    parser.add_argument("--script", default=str(DEFAULT_SCRIPT),
+                        help="scene and command script (JSON; format in voice_anim/script.py "
+                             "and the README)")
+    parser.add_argument("--out", default=str(OUT), help="output folder (replaced at the end)")
+    parser.add_argument("--renders", type=int, default=75,
+                        help="preview frames to render (0: no renders)")
     args = parser.parse_args(argv)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    profile = out / "profile"
-    if profile.exists():
-        shutil.rmtree(profile)
-    os.environ["BLENDER_USER_RESOURCES"] = str(profile)
 
-    import build
+    from voice_anim import library
+    from voice_anim.errors import VoiceAnimError
+    from voice_anim.script import load_script
 
     t0 = time.perf_counter()
+    try:
+        script = load_script(args.script, clips=library.keywords())
+    except VoiceAnimError as err:
+        print(f"demo: {err}", file=sys.stderr)
+        return 2
+    log(f"script {script.path}: {len(script.characters)} characters, {len(script.commands)} "
+        f"commands over {script.frames} frames")
+
+    out = Path(args.out).resolve()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    work.chmod(0o755)   # mkdtemp makes it private; out/ is an ordinary folder
+    try:
+        summary = _run(script, work, args.renders, t0)
+        shutil.rmtree(work / "profile", ignore_errors=True)
+        shutil.rmtree(work / "frames", ignore_errors=True)
+        _replace_dir(work, out)
+    except BaseException:
+        shutil.rmtree(work, ignore_errors=True)
+        raise
+    log("summary:")
+    for line in _summary_lines(summary):
+        log("  " + line)
+    for name in summary["outputs"] + ["summary.json"]:
+        log(f"  wrote {out / name}")
+    log(f"done in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def _run(script, work: Path, renders: int, t0: float) -> dict:
+    profile = work / "profile"
+    os.environ["BLENDER_USER_RESOURCES"] = str(profile)
+    import build
+
     zips = build.build(ROOT / "dist", ["linux-x64"])
     log(f"built {zips[0].relative_to(ROOT)} ({zips[0].stat().st_size / 1e6:.1f} MB)")
 
@@ -49,24 +140,21 @@ def main(argv=None) -> int:
 
     result = bpy.ops.extensions.package_install_files(filepath=str(zips[0]), repo="user_default",
                                                       enable_on_install=True)
-    assert result == {'FINISHED'}, result
-    log(f"installed into isolated profile {profile.relative_to(ROOT)}")
-
+    if result != {'FINISHED'}:
+        raise RuntimeError(f"installing {zips[0]} failed: {result}")
+    log("installed into an isolated Blender profile")
     bpy.ops.wm.read_factory_settings(use_empty=True)
     import addon_utils
     addon_utils.enable("bl_ext.user_default.voice_anim", default_set=True)
 
     import demo_scene
 
-    summary = demo_scene.run(bpy, out, frames=args.frames, renders=args.renders, log=log)
-    blend = out / "demo.blend"
-    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
-    log(f"saved {blend.relative_to(ROOT)}")
-    log("summary:")
-    for line in summary:
-        log("  " + line)
-    log(f"done in {time.perf_counter() - t0:.1f} s")
-    return 0
+    summary = demo_scene.run(bpy, script, work, renders=renders, log=log)
+    bpy.ops.wm.save_as_mainfile(filepath=str(work / "demo.blend"), check_existing=False)
+    summary["seconds"] = round(time.perf_counter() - t0, 1)
+    (work / "summary.json").write_text(json.dumps(summary, indent=1, default=str) + "\n",
+                                       encoding="utf-8")
+    return summary
 
 
 if __name__ == "__main__":

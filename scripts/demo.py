@@ -116,8 +116,12 @@ def main(argv=None) -> int:
         shutil.rmtree(work / "profile", ignore_errors=True)
         shutil.rmtree(work / "frames", ignore_errors=True)
         _replace_dir(work, out)
-    except BaseException:
+    except BaseException as err:
         shutil.rmtree(work, ignore_errors=True)
+        # the installed add-on's errors are its own classes (bl_ext...errors), not this tree's
+        if any(k.__name__ == "VoiceAnimError" for k in type(err).__mro__):
+            print(f"demo: {err}\ndemo: nothing written; {out} is as it was", file=sys.stderr)
+            return 1
         raise
     log("summary:")
     for line in _summary_lines(summary):

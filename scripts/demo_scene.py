@@ -156,8 +156,9 @@ def queue_commands(bpy, script, log) -> list[dict]:
         if cmd.wav is not None:
             if recognizer is None:
                 engine = script.engine or ("pocketsphinx" if script.language == "en" else "vosk")
-                recognizer = speech.make_recognizer(engine, script.language, names=names,
-                                                    clips=clips)
+                model = str(script.model) if script.model else None
+                recognizer = speech.make_recognizer(engine, script.language, model_dir=model,
+                                                    names=names, clips=clips)
             rec = speech.recognize_file(cmd.wav, recognizer=recognizer)
             entry.update(wav=cmd.wav.name, heard=rec.text, confidence=round(rec.confidence, 3),
                          recognized=rec.command is not None)

@@ -272,3 +272,29 @@ def test_demo_blend_paths_are_collision_free_and_react_to_the_added_obstacle(dem
     ahead = p2[k, :2] + np.outer(np.linspace(0, 3, 60), heading)
     assert _footprint_distance(ahead, box["co"]).min() < radius
     assert _footprint_distance(p2[k:, :2], box["co"]).min() >= radius - 0.05
+
+
+def test_an_unreadable_recording_is_refused_with_its_line(tmp_path):
+    (tmp_path / "broken.wav").write_text("not audio")
+    data = dict(BASE, commands=[{"frame": 1, "wav": "broken.wav"}])
+    text = _text(data)
+    (tmp_path / "s.json").write_text(text)
+    line = _line_of(text, "broken.wav")
+    with pytest.raises(ScriptError, match=rf"s.json, line {line}: .*broken.wav: not a readable PCM"):
+        load_script(tmp_path / "s.json", clips=CLIPS)
+
+
+def test_a_failure_after_blender_started_leaves_out_as_it_was(tmp_path):
+    """vosk has no English model here: recognition fails once the scene is built."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "mine.txt").write_text("keep me")
+    wav = ROOT / "demo" / "voice" / "09_stop.wav"
+    data = dict(BASE, engine="vosk", commands=[{"frame": 1, "wav": str(wav)}])
+    (tmp_path / "s.json").write_text(_text(data))
+    r = _demo(tmp_path, "--script", str(tmp_path / "s.json"), "--out", str(out), "--renders", "0")
+    assert r.returncode == 1, r.stderr[-2000:]
+    assert "no vosk model folder for language 'en'" in r.stderr
+    assert "nothing written" in r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "s.json"]
+    assert [p.name for p in out.iterdir()] == ["mine.txt"]

@@ -10,6 +10,9 @@ and what is said to it, frame by frame. Every command is one of:
 * ``{"frame": 45, "command": {"action": "add_obstacle"}}``: a command dict as the
   ``recognize`` CLI prints it.
 
+Recordings are recognized with ``"engine"`` (default: pocketsphinx for English, vosk otherwise)
+in ``"language"`` (default "en"); ``"model"`` is a vosk model folder, relative to the script.
+
 Example (the full default script is ``demo/script.json``)::
 
     {
@@ -87,6 +90,7 @@ class DemoScript:
     fps: int = 30
     language: str = "en"
     engine: str = ""               # "" = the language's default engine
+    model: Path | None = None      # vosk model folder (None: the one installed for the language)
     ground_size: float = 24.0
     cell_size: float = 0.25
     ramp: Ramp | None = None
@@ -178,7 +182,7 @@ def _with_lines(text: str):
 
 # --- checking ------------------------------------------------------------------------------
 
-TOP_KEYS = {"frames", "fps", "language", "engine", "ground", "cell_size", "characters",
+TOP_KEYS = {"frames", "fps", "language", "engine", "model", "ground", "cell_size", "characters",
             "targets", "obstacles", "commands", "description"}
 GROUND_KEYS = {"size", "ramp"}
 RAMP_KEYS = {"at", "width", "length", "height"}
@@ -273,6 +277,14 @@ def parse_script(text: str, path: str = "<script>", *, grammar=None, clips=(),
         c.fail(f"'engine' must be \"pocketsphinx\" or \"vosk\", got {json.dumps(engine)}",
                top.key_lines.get("engine"))
     script.engine = engine
+    if "model" in top:
+        model = top["model"]
+        if not isinstance(model, str) or not model:
+            c.fail(f"'model' must be a vosk model folder, got {json.dumps(model)}",
+                   top.key_lines["model"])
+        script.model = (base / model) if not Path(model).is_absolute() else Path(model)
+        if check_files and not script.model.is_dir():
+            c.fail(f"model folder not found: {script.model}", top.key_lines["model"])
 
     ground = top.get("ground", _Obj())
     gline = top.key_lines.get("ground", 1)
@@ -345,6 +357,10 @@ def parse_script(text: str, path: str = "<script>", *, grammar=None, clips=(),
             cmd.wav = (base / wav) if not Path(wav).is_absolute() else Path(wav)
             if check_files and not cmd.wav.is_file():
                 c.fail(f"WAV file not found: {cmd.wav}", item.key_lines["wav"])
+            if check_files:
+                problem = _wav_problem(cmd.wav)
+                if problem:
+                    c.fail(f"{cmd.wav}: {problem}", item.key_lines["wav"])
         if "text" in item:
             text_ = item["text"]
             if not isinstance(text_, str):
@@ -365,6 +381,21 @@ def parse_script(text: str, path: str = "<script>", *, grammar=None, clips=(),
             _check_refs(c, script, cmd, item)
         script.commands.append(cmd)
     return script
+
+
+def _wav_problem(path: Path) -> str:
+    """Why ``path`` is no usable WAV recording ("" when it is one)."""
+    import wave
+    try:
+        with wave.open(str(path), "rb") as w:
+            if w.getsampwidth() != 2 or w.getnframes() == 0:
+                return (f"needs 16-bit PCM audio with some samples (has {8 * w.getsampwidth()}-bit, "
+                        f"{w.getnframes()} frames); convert it with `sox {path} -r 16000 -c 1 "
+                        f"-b 16 out.wav`")
+    except (wave.Error, EOFError, OSError) as err:
+        return (f"not a readable PCM WAV file ({err}); convert it with "
+                f"`sox {path} -r 16000 -c 1 -b 16 out.wav`")
+    return ""
 
 
 def _check_refs(c: _Checker, script: DemoScript, cmd: ScriptCommand, item) -> None:

@@ -308,3 +308,43 @@ def test_component_ccd_equals_array_ccd(walk):
     w2, t2 = ik.ccd_two_bone(*args, clamp_upper_components=rt._clamp_3dof_components(
         RIG.joints[kt], parent, solver.c[kt], pf))
     assert np.array_equal(w1, w2) and np.array_equal(t1, t2)
+
+
+def _project_xz_both_solutions(P, joint, v_local):
+    """The XZ branch of _project as first written: both exact solutions clamped and compared
+    on every frame (the reference for the shortcut that compares them only where needed)."""
+    order = joint.rotation_order
+    e = rt._project(P, joint, v_local)  # the other components
+    pos = {a: order.index(a) for a in order}
+    v = v_local / np.maximum(rot.vnorm(v_local, keepdims=True), 1e-12)
+    a1 = np.arcsin(np.clip(v[:, 2], -1, 1))
+    b1 = np.arctan2(-v[:, 0], v[:, 1])
+    best = None
+    for a_, b_ in ((a1, b1), (rt._wrap(np.pi - a1), rt._wrap(b1 + np.pi))):
+        bc = rt._limit(joint, "Z", b_)
+        ac = rt._limit(joint, "X", np.where(bc != b_, rt._best_first_angle(v, "Z", bc), a_))
+        err = rot.vdot(rot.qrot(rot.qmul(rot.axis_quat("Z", bc), rot.axis_quat("X", ac)), rt._Y), v)
+        if best is None:
+            best = (ac, bc, err)
+        else:
+            better = err > best[2] + 1e-9
+            best = (np.where(better, ac, best[0]), np.where(better, bc, best[1]), err)
+    e[:, pos["X"]], e[:, pos["Z"]] = best[0], best[1]
+    return e
+
+
+def test_xz_projection_compares_solutions_only_where_needed():
+    """Comparing the second solution only where the first was clamped (or v is degenerate)
+    gives the angles of comparing both everywhere, on random directions including ones far
+    outside the limits, near the poles, and (near-)zero source bones."""
+    rng = np.random.default_rng(11)
+    N = 4000
+    P = rot.qnormalize(rng.normal(size=(N, 4)))
+    v = rng.normal(size=(N, 3))
+    v[:200] *= 1e-13  # shorter than the 1e-12 the projection normalises by
+    v[200:300] = 0.0
+    v[300:400] = [0.0, 0.0, 1.0] + 1e-9 * rng.normal(size=(100, 3))
+    for name in ("Neck", "Left_Hand", "Right_Foot"):
+        joint = RIG.joints[RIG.index(name)]
+        assert joint.dof == "XZ"
+        assert np.array_equal(rt._project(P, joint, v), _project_xz_both_solutions(P, joint, v))

@@ -382,26 +382,38 @@ def _project(P: np.ndarray, joint, v_local: np.ndarray, limits_3dof: bool = True
     cost_alt = rot.rowsum(np.abs(_wrap(alt[:, ~free])))
     e = _wrap(np.where((cost_alt < cost)[:, None], alt, e)) * free
     pos = {a: order.index(a) for a in order}
-    v = v_local / np.maximum(rot.vnorm(v_local, keepdims=True), 1e-12)
+    v_len = rot.vnorm(v_local, keepdims=True)
+    v = v_local / np.maximum(v_len, 1e-12)
     if joint.dof == "XZ" and pos["X"] < pos["Z"]:
         a1 = np.arcsin(np.clip(v[:, 2], -1, 1))
         b1 = np.arctan2(-v[:, 0], v[:, 1])
-        a2, b2 = _wrap(np.pi - a1), _wrap(b1 + np.pi)
-        best = None
-        for a_, b_ in ((a1, b1), (a2, b2)):  # the two exact solutions, clamped to the limits
+
+        def clamped(a_, b_, v_):  # a solution clamped to the limits, and whether it was exact
             bc = _limit(joint, "Z", b_)
-            ac = np.where(bc != b_, _best_first_angle(v, "Z", bc), a_)
+            ac = a_.copy()
+            moved = np.flatnonzero(bc != b_)
+            if len(moved):
+                ac[moved] = _best_first_angle(v_[moved], "Z", bc[moved])
             ac = _limit(joint, "X", ac)
-            d = rot.qrot(rot.qmul(rot.axis_quat("Z", bc), rot.axis_quat("X", ac)), _Y)
-            err = rot.vdot(d, v)
-            if best is None:
-                best = (ac, bc, err)
-            else:
-                better = err > best[2] + 1e-9
-                best = (np.where(better, ac, best[0]), np.where(better, bc, best[1]),
-                        np.maximum(err, best[2]))
-        e[:, pos["X"]] = best[0]
-        e[:, pos["Z"]] = best[1]
+            return ac, bc, (bc == b_) & (ac == a_)
+
+        # the two exact solutions (a, b) and (pi - a, b + pi), clamped; the second is kept where
+        # it points the bone closer to v by more than 1e-9. Where the first was not clamped and
+        # v is a unit vector, the first points along v to rounding (error 1 - O(1e-16), the most
+        # any direction reaches) and stays: the second is needed on the other frames only
+        ax, az, exact1 = clamped(a1, b1, v)
+        h = np.flatnonzero(~(exact1 & (v_len[:, 0] >= 1e-12)))
+        if len(h):
+            vh = v[h]
+            ac2, bc2, _ = clamped(_wrap(np.pi - a1[h]), _wrap(b1[h] + np.pi), vh)
+            ac1, bc1 = ax[h], az[h]
+            err1, err2 = (rot.vdot(rot.qrot(rot.qmul(rot.axis_quat("Z", bc), rot.axis_quat("X", ac)), _Y), vh)
+                          for ac, bc in ((ac1, bc1), (ac2, bc2)))
+            better = err2 > err1 + 1e-9
+            ax[h] = np.where(better, ac2, ac1)
+            az[h] = np.where(better, bc2, bc1)
+        e[:, pos["X"]] = ax
+        e[:, pos["Z"]] = az
     elif joint.dof == "XY" and pos["X"] < pos["Y"]:
         # exact direction needs beta = azimuth of v about the rest axis (either sign of alpha);
         # take the branch nearest the projected twist and move at most TWIST_SLACK from it, so

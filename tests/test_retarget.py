@@ -272,6 +272,15 @@ def test_fast_rotation_paths_equal_the_array_functions():
             rot.axis_quat(order[1], v[:, 1]), rot.axis_quat(order[0], v[:, 0]))))
     assert np.array_equal(rot.vnorm(v), np.linalg.norm(v, axis=-1))
     assert np.array_equal(rot.vdot(u, v), np.sum(u * v, axis=-1))
+    # unwrap: columns with and without steps of pi, -0.0, nan, one frame
+    ang = rot.unwrap_frames(np.cumsum(rng.normal(scale=0.6, size=(400, 5, 3)), axis=0))
+    ang = (ang + np.pi) % (2 * np.pi) - np.pi
+    ang[:, 1] = -0.0
+    ang[7, 2, 0] = np.nan
+    for a in (ang, ang[:, 3], ang[:1], ang[:, 4, 2]):
+        out = rot.unwrap_frames(a)
+        assert np.array_equal(out, np.unwrap(a, axis=0), equal_nan=True)
+        assert np.array_equal(np.signbit(out), np.signbit(np.unwrap(a, axis=0)))
 
 
 def test_rig_fk_equals_joint_by_joint(walk):

@@ -344,7 +344,7 @@ def _continuous_euler_degrees(local_quaternions, n_joints: int, applied: str) ->
         flipped = d_flip + 1e-6 < d_same
         state = np.concatenate([np.zeros((1,) + flipped.shape[1:], bool),
                                 np.cumsum(flipped, axis=0) % 2 == 1], axis=0)
-        e = [np.unwrap(np.where(state, a, x), axis=0) for a, x in zip(alt, e)]
+        e = [rot.unwrap_frames(np.where(state, a, x)) for a, x in zip(alt, e)]
     return np.degrees(np.stack(e, axis=-1))
 
 

@@ -22,7 +22,7 @@ __all__ = [
     "qmul", "qconj", "qinv", "qnormalize", "qrot", "qidentity", "qfrom_axis_angle",
     "qbetween", "qto_matrix", "qfrom_matrix", "qfrom_euler", "qto_euler", "matrix_from_euler",
     "matrix_to_euler", "qcontinuous", "unwrap_euler", "qangle", "bvh_channel_order_to_applied",
-    "qslerp", "axis_quat", "qmul_axis", "qaxis", "vdot", "vnorm", "rowsum",
+    "qslerp", "axis_quat", "qmul_axis", "qaxis", "vdot", "vnorm", "rowsum", "unwrap_frames",
 ]
 
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
@@ -384,8 +384,25 @@ def unwrap_euler(e: np.ndarray, order: str = "XYZ", axis: int = 0, *, alternativ
         state = np.concatenate([np.zeros((1,) + flipped.shape[1:], bool),
                                 np.cumsum(flipped, axis=0) % 2 == 1], axis=0)
         e = np.where(state[..., None], alt, e)
-    out = np.unwrap(e, axis=0)
+    out = unwrap_frames(e)
     return np.moveaxis(out, 0, axis)
+
+
+def unwrap_frames(p: np.ndarray) -> np.ndarray:
+    """``np.unwrap(p, axis=0)``, the same values: a column (along axis 0) without a step of pi or
+    more gets no correction, so only the columns with one (or a nan) go through numpy's unwrap;
+    the others are ``p`` plus the zero correction (as numpy adds it, turning -0.0 into 0.0)."""
+    p = np.asarray(p, float)
+    if p.shape[0] < 2:
+        return np.unwrap(p, axis=0)
+    flat = p.reshape(p.shape[0], -1)
+    jumps = np.flatnonzero(~(np.abs(np.diff(flat, axis=0)) < np.pi).all(axis=0))
+    out = np.empty_like(flat)
+    out[0] = flat[0]
+    np.add(flat[1:], 0.0, out=out[1:])
+    if len(jumps):
+        out[:, jumps] = np.unwrap(flat[:, jumps], axis=0)
+    return out.reshape(p.shape)
 
 
 def qslerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:

@@ -54,7 +54,7 @@ def make_ground(bpy, script):
     bm.free()
     obj = bpy.data.objects.new("Ground", mesh)
     bpy.context.scene.collection.objects.link(obj)
-    mesh.materials.append(_material(bpy, "Ground", (0.55, 0.6, 0.5, 1.0)))
+    mesh.materials.append(_material(bpy, "Ground", (0.45, 0.58, 0.38, 1.0)))
     return obj
 
 
@@ -97,9 +97,19 @@ def add_camera_and_light(bpy, script):
     scene = bpy.context.scene
     cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
     scene.collection.objects.link(cam)
-    k = script.ground_size / 24.0
-    cam.location = (0.0, -21.5 * k, 14.5 * k)
-    cam.rotation_euler = (math.radians(56), 0.0, 0.0)
+    # frame the characters and places, not the whole ground
+    pts = np.array([p.at for p in script.characters + script.targets + script.obstacles])
+    cx, cy = (pts.min(axis=0) + pts.max(axis=0)) / 2.0
+    span = float(max(np.ptp(pts[:, 0]), np.ptp(pts[:, 1]) * 1.4, 4.0)) + 3.0
+    tilt = math.radians(55)
+    distance = 1.2 * span
+    cam.location = (float(cx), float(cy) - distance * math.sin(tilt) - 1.0,
+                    distance * math.cos(tilt) + 1.0)
+    cam.rotation_euler = (tilt, 0.0, 0.0)
+    cam.data.lens = 45.0
+    world = bpy.data.worlds.new("Sky")
+    world.color = (0.62, 0.72, 0.85)
+    scene.world = world
     scene.camera = cam
     sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", 'SUN'))
     sun.rotation_euler = (math.radians(40), math.radians(10), math.radians(30))

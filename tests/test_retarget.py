@@ -356,4 +356,7 @@ def test_xz_projection_compares_solutions_only_where_needed():
     for name in ("Neck", "Left_Hand", "Right_Foot"):
         joint = RIG.joints[RIG.index(name)]
         assert joint.dof == "XZ"
-        assert np.array_equal(rt._project(P, joint, v), _project_xz_both_solutions(P, joint, v))
+        # to the last bit with numpy's baseline SIMD; with AVX-512 numpy's arcsin/arctan2 may
+        # differ by an ulp between runs of the very same code (SVML or libm by memory layout)
+        assert np.allclose(rt._project(P, joint, v), _project_xz_both_solutions(P, joint, v),
+                           rtol=0.0, atol=1e-12)

@@ -59,7 +59,30 @@ class RigObjectSettings(PropertyGroup):
                                 description="Motion file the last clip was retargeted from")
 
 
-class RetargetSceneSettings(PropertyGroup):
+class RetargetDefaults:
+    """The retarget options the scene keeps as defaults and the import operators offer (one
+    declaration for both: ``RetargetSceneSettings`` and ``operators/retarget.py``'s mixin)."""
+
+    mapping_mode: EnumProperty(name="Mapping", description="How source joints are matched to the rig",
+                               items=MAPPING_MODES, default='AUTO')
+    preset: EnumProperty(name="Preset", description="Naming convention of the source skeleton",
+                         items=preset_items)
+    mapping_file: StringProperty(name="Mapping File", subtype='FILE_PATH',
+                                 description="JSON mapping file (for the JSON File mode)")
+    ik_legs: BoolProperty(name="Leg IK", description="Fix feet with CCD IK on the legs", default=True)
+    ik_arms: BoolProperty(name="Arm IK", description="Also run IK on the arms (hands follow the source)",
+                          default=False)
+    foot_lock: BoolProperty(name="Foot Lock",
+                            description="Detect foot contacts and pin the feet while they touch the ground",
+                            default=True)
+    timing: EnumProperty(name="Timing", description="How source frames become scene frames",
+                         items=TIMING_MODES, default='SCENE')
+
+    DEFAULT_NAMES = ("mapping_mode", "preset", "mapping_file", "ik_legs", "ik_arms", "foot_lock",
+                     "timing")
+
+
+class RetargetSceneSettings(RetargetDefaults, PropertyGroup):
     mapping_items: CollectionProperty(type=VoiceAnimMappingEntry, name="Mapping",
                                       description="Rig joint -> source joint table")
     mapping_index: IntProperty(name="Active Row", description="Selected row of the mapping table",
@@ -71,23 +94,9 @@ class RetargetSceneSettings(PropertyGroup):
         description="BVH file or armature the table was made for (auto-map reads it)")
     mapping_preset_used: StringProperty(
         name="Mapping Preset", description="Preset the automatic mapping recognised, if any")
-    mapping_mode: EnumProperty(name="Mapping", description="How source joints are matched to the rig",
-                               items=MAPPING_MODES, default='AUTO')
-    preset: EnumProperty(name="Preset", description="Naming convention of the source skeleton",
-                         items=preset_items)
-    mapping_file: StringProperty(name="Mapping File", subtype='FILE_PATH',
-                                 description="JSON mapping file (for the JSON File mode)")
     source_file: StringProperty(name="Source BVH", subtype='FILE_PATH',
                                 description="BVH file whose skeleton Auto Map reads when no source "
                                             "armature is selected")
-    ik_legs: BoolProperty(name="Leg IK", description="Fix feet with CCD IK on the legs", default=True)
-    ik_arms: BoolProperty(name="Arm IK", description="Also run IK on the arms (hands follow the source)",
-                          default=False)
-    foot_lock: BoolProperty(name="Foot Lock",
-                            description="Detect foot contacts and pin the feet while they touch the ground",
-                            default=True)
-    timing: EnumProperty(name="Timing", description="How source frames become scene frames",
-                         items=TIMING_MODES, default='SCENE')
 
 
 def _keyword_update(self, context):

@@ -36,7 +36,7 @@ from bpy_extras.io_utils import ExportHelper, ImportHelper
 
 from . import keys
 from .character import Y_UP_TO_Z_UP, build_character, is_character
-from .props_retarget import MAPPING_MODES, TIMING_MODES, preset_items
+from .props_retarget import RetargetDefaults
 
 Z_UP_TO_Y_UP = Y_UP_TO_Z_UP.T
 # Marks an Action this module wrote from a retarget result (navigation's "voice_anim_clip" is a
@@ -381,21 +381,7 @@ def motion_from_armature(obj, action=None, frames=None, frame_time: float | None
 
 
 # --------------------------------------------------------------------------- operators
-class _RetargetOptionsMixin:
-    mapping_mode: EnumProperty(name="Mapping", description="How source joints are matched to the rig",
-                               items=MAPPING_MODES, default='AUTO')
-    preset: EnumProperty(name="Preset", description="Naming convention of the source skeleton",
-                         items=preset_items)
-    mapping_file: StringProperty(name="Mapping File", subtype='FILE_PATH',
-                                 description="JSON mapping file (JSON File mode)")
-    ik_legs: BoolProperty(name="Leg IK", description="Fix feet with CCD IK on the legs", default=True)
-    ik_arms: BoolProperty(name="Arm IK", description="Pull the hands onto the source's with IK",
-                          default=False)
-    foot_lock: BoolProperty(name="Foot Lock",
-                            description="Detect foot contacts and pin the feet while they touch the ground",
-                            default=True)
-    timing: EnumProperty(name="Timing", description="How source frames become scene frames",
-                         items=TIMING_MODES, default='SCENE')
+class _RetargetOptionsMixin(RetargetDefaults):
     units: EnumProperty(
         name="Units", description="Length unit of the source (Automatic detects it from the skeleton height)",
         items=(('auto', "Automatic", "Detect from the skeleton height"),
@@ -450,14 +436,12 @@ class _RetargetOptionsMixin:
 
     def defaults_from_scene(self, context):
         s = context.scene.voice_anim.retarget
-        for name in ("mapping_mode", "ik_legs", "ik_arms", "foot_lock", "timing", "mapping_file"):
+        for name in self.DEFAULT_NAMES:
             if not self.properties.is_property_set(name):
-                setattr(self, name, getattr(s, name))
-        if not self.properties.is_property_set("preset"):
-            try:
-                self.preset = s.preset
-            except TypeError:
-                pass
+                try:
+                    setattr(self, name, getattr(s, name))
+                except TypeError:   # a preset the enum no longer lists
+                    pass
 
 
 def _warn_active_action(op, character) -> None:
@@ -625,11 +609,10 @@ def _mapping_source_motion(context):
     return bvh.read_bvh(path), os.path.basename(path)
 
 
-class VOICEANIM_OT_mapping_auto(Operator):
-    """Fill the mapping table automatically from the source's joint names, then its topology and geometry"""
+class _FillMappingTable:
+    """Mixin: fill the scene's mapping table with ``self.find(core, motion, settings)`` on the
+    mapping source (a BVH file or the selected armature), then use the table."""
 
-    bl_idname = "voiceanim.mapping_auto"
-    bl_label = "Auto Map"
     bl_options = {'REGISTER', 'UNDO'}
 
     def execute(self, context):
@@ -637,7 +620,7 @@ class VOICEANIM_OT_mapping_auto(Operator):
         settings = context.scene.voice_anim.retarget
         try:
             motion, label = _mapping_source_motion(context)
-            found = mapping.auto_map(bvh.normalize(motion))
+            found = self.find(bvh, mapping, motion, settings)
         except (VoiceAnimError, OSError) as exc:
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
@@ -648,25 +631,26 @@ class VOICEANIM_OT_mapping_auto(Operator):
         return {'FINISHED'}
 
 
-class VOICEANIM_OT_mapping_preset(Operator):
+class VOICEANIM_OT_mapping_auto(_FillMappingTable, Operator):
+    """Fill the mapping table automatically from the source's joint names, then its topology and geometry"""
+
+    bl_idname = "voiceanim.mapping_auto"
+    bl_label = "Auto Map"
+
+    @staticmethod
+    def find(bvh, mapping, motion, settings):
+        return mapping.auto_map(bvh.normalize(motion))
+
+
+class VOICEANIM_OT_mapping_preset(_FillMappingTable, Operator):
     """Fill the mapping table from the chosen preset applied to the source skeleton"""
 
     bl_idname = "voiceanim.mapping_preset"
     bl_label = "Apply Preset"
-    bl_options = {'REGISTER', 'UNDO'}
 
-    def execute(self, context):
-        _, mapping, _, _, _, VoiceAnimError = _core()
-        settings = context.scene.voice_anim.retarget
-        try:
-            motion, label = _mapping_source_motion(context)
-            found = mapping.preset_mapping(motion, settings.preset)
-        except (VoiceAnimError, OSError) as exc:
-            self.report({'ERROR'}, str(exc))
-            return {'CANCELLED'}
-        fill_mapping_table(settings, found, label)
-        settings.mapping_mode = 'TABLE'
-        return {'FINISHED'}
+    @staticmethod
+    def find(bvh, mapping, motion, settings):
+        return mapping.preset_mapping(motion, settings.preset)
 
 
 class VOICEANIM_OT_mapping_save(Operator, ExportHelper):

@@ -81,6 +81,19 @@ class RetargetDefaults:
     DEFAULT_NAMES = ("mapping_mode", "preset", "mapping_file", "ik_legs", "ik_arms", "foot_lock",
                      "timing")
 
+    def draw_defaults(self, layout) -> None:
+        """Draw these options (the sidebar's Retarget Settings, the import operators' popup)."""
+        layout.prop(self, "mapping_mode")
+        if self.mapping_mode == 'PRESET':
+            layout.prop(self, "preset")
+        elif self.mapping_mode == 'JSON':
+            layout.prop(self, "mapping_file")
+        layout.prop(self, "timing")
+        row = layout.row(align=True)
+        row.prop(self, "ik_legs", toggle=True)
+        row.prop(self, "foot_lock", toggle=True)
+        row.prop(self, "ik_arms", toggle=True)
+
 
 class RetargetSceneSettings(RetargetDefaults, PropertyGroup):
     mapping_items: CollectionProperty(type=VoiceAnimMappingEntry, name="Mapping",

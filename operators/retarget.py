@@ -418,19 +418,10 @@ class _RetargetOptionsMixin(RetargetDefaults):
                             context.scene.voice_anim.retarget)
 
     def draw_options(self, layout):
-        layout.prop(self, "mapping_mode")
-        if self.mapping_mode == 'PRESET':
-            layout.prop(self, "preset")
-        elif self.mapping_mode == 'JSON':
-            layout.prop(self, "mapping_file")
+        self.draw_defaults(layout)
         layout.prop(self, "units")
         layout.prop(self, "up")
         layout.prop(self, "rest")
-        layout.prop(self, "timing")
-        row = layout.row(align=True)
-        row.prop(self, "ik_legs", toggle=True)
-        row.prop(self, "foot_lock", toggle=True)
-        row.prop(self, "ik_arms", toggle=True)
         layout.prop(self, "ground")
         layout.prop(self, "update_scene_duration")
 

@@ -59,9 +59,16 @@ def _collection_objects(coll, scene) -> list:
 def obstacles_collection(scene, create: bool = False):
     """The scene's obstacles collection (the Scene panel's setting, else the "Voice Anim
     Obstacles" collection), linked to the scene; created when asked."""
-    coll = nav_settings(scene).obstacles_collection or bpy.data.collections.get(OBSTACLES_COLLECTION)
+    return _chosen_collection(scene, nav_settings(scene).obstacles_collection,
+                              OBSTACLES_COLLECTION, create)
+
+
+def _chosen_collection(scene, chosen, default_name: str, create: bool):
+    """``chosen`` (a setting), else the collection named ``default_name``; with ``create``
+    made when missing and linked to the scene when it is not in it."""
+    coll = chosen or bpy.data.collections.get(default_name)
     if coll is None and create:
-        coll = bpy.data.collections.new(OBSTACLES_COLLECTION)
+        coll = bpy.data.collections.new(default_name)
     if coll is not None and create and coll.name not in scene.collection.children \
             and not any(coll.name in c.children for c in scene.collection.children_recursive):
         scene.collection.children.link(coll)
@@ -74,13 +81,8 @@ def obstacle_objects(scene) -> list:
 
 def targets_collection(scene, create: bool = False):
     """The scene's targets collection (the Scene panel's setting, else "Voice Anim Targets")."""
-    coll = nav_settings(scene).targets_collection or bpy.data.collections.get(TARGETS_COLLECTION)
-    if coll is None and create:
-        coll = bpy.data.collections.new(TARGETS_COLLECTION)
-    if coll is not None and create and coll.name not in scene.collection.children \
-            and not any(coll.name in c.children for c in scene.collection.children_recursive):
-        scene.collection.children.link(coll)
-    return coll
+    return _chosen_collection(scene, nav_settings(scene).targets_collection, TARGETS_COLLECTION,
+                              create)
 
 
 def target_objects(scene) -> list:

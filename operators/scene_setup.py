@@ -10,13 +10,17 @@ from bpy.props import FloatProperty, IntProperty, StringProperty
 from . import scene_io
 
 
-def _link_at_cursor(context, obj, collection) -> None:
-    obj.location = context.scene.cursor.location
-    collection.objects.link(obj)
+def _select_only(context, obj) -> None:
     for other in context.selected_objects:
         other.select_set(False)
     obj.select_set(True)
     context.view_layer.objects.active = obj
+
+
+def _link_at_cursor(context, obj, collection) -> None:
+    obj.location = context.scene.cursor.location
+    collection.objects.link(obj)
+    _select_only(context, obj)
 
 
 class VOICEANIM_OT_add_target(bpy.types.Operator):
@@ -61,10 +65,7 @@ class VOICEANIM_OT_add_obstacle(bpy.types.Operator):
         h = self.size / 2.0
         loc = scene.cursor.location
         obj = make_obstacle_cube(scene, (loc.x, loc.y, loc.z + h), self.size)
-        for other in context.selected_objects:
-            other.select_set(False)
-        obj.select_set(True)
-        context.view_layer.objects.active = obj
+        _select_only(context, obj)
         return {'FINISHED'}
 
 
@@ -84,11 +85,7 @@ class VOICEANIM_OT_select_character(bpy.types.Operator):
             self.report({'ERROR'}, f"Select Character: no character {self.number} "
                                    f"(the scene has {len(chars)})")
             return {'CANCELLED'}
-        obj = chars[self.number - 1]
-        for other in context.selected_objects:
-            other.select_set(False)
-        obj.select_set(True)
-        context.view_layer.objects.active = obj
+        _select_only(context, chars[self.number - 1])
         return {'FINISHED'}
 
 

@@ -113,18 +113,7 @@ class VOICEANIM_PT_retarget_settings(VoiceAnimPanel, Panel):
     bl_options = {'DEFAULT_CLOSED'}
 
     def draw(self, context):
-        layout = self.layout
-        settings = context.scene.voice_anim.retarget
-        layout.prop(settings, "mapping_mode")
-        if settings.mapping_mode == 'PRESET':
-            layout.prop(settings, "preset")
-        elif settings.mapping_mode == 'JSON':
-            layout.prop(settings, "mapping_file")
-        layout.prop(settings, "timing")
-        row = layout.row(align=True)
-        row.prop(settings, "ik_legs", toggle=True)
-        row.prop(settings, "foot_lock", toggle=True)
-        row.prop(settings, "ik_arms", toggle=True)
+        context.scene.voice_anim.retarget.draw_defaults(self.layout)
 
 
 class VOICEANIM_PT_retarget_mapping(VoiceAnimPanel, Panel):

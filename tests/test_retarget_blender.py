@@ -468,6 +468,7 @@ def test_operator_option_drawing_uses_real_properties(blender):
         for mode in ('AUTO', 'PRESET', 'JSON', 'TABLE'):
             log = []
             fake_self = SimpleNamespace(bl_rna=op.get_rna_type(), mapping_mode=mode)
+            fake_self.draw_defaults = lambda layout, s=fake_self: cls.draw_defaults(s, layout)
             cls.draw_options(fake_self, CheckingLayout(bpy, log))
             drawn = {name for kind, name in log if kind == "prop"}
             assert {"mapping_mode", "units", "up", "rest", "timing", "ik_legs", "foot_lock"} <= drawn

@@ -575,12 +575,35 @@ class _Solver:
             ty.append(h + rotated[1][int(j)])
         return np.stack(hy, axis=-1), np.stack(ty, axis=-1)
 
-    def fk_parts(self, world_q: np.ndarray):
+    def fk_points(self, root_pos: np.ndarray, parts, joints) -> tuple[dict, dict]:
+        """:meth:`fk`'s heads and tails of ``joints`` only, as {joint: (F, 3)}: the same sums in
+        the same order as fk (the root, then each ancestor's offset down the chain)."""
+        offs, rotated = parts
+        parents = self.rig.parents
+        row = np.cumsum(parents >= 0) - 1  # joint -> its row in offs (children only)
+        root_c = np.asarray(root_pos, float)
+        heads, tails = {}, {}
+        for j in joints:
+            chain = []
+            k = int(j)
+            while parents[k] >= 0:
+                chain.append(k)
+                k = int(parents[k])
+            h = [root_c[:, a] for a in range(3)]
+            for c in reversed(chain):
+                h = [h[a] + offs[a][row[c]] for a in range(3)]
+            heads[int(j)] = np.stack(h, axis=-1)
+            tails[int(j)] = np.stack([h[a] + rotated[a][int(j)] for a in range(3)], axis=-1)
+        return heads, tails
+
+    def fk_parts(self, world_q: np.ndarray, components=None):
         """The root-independent part of :meth:`fk`: parent-rotated head offsets and rotated bone
-        vectors, component-major (the same products as qrot on (F, J, 4), element for element)."""
+        vectors, component-major (the same products as qrot on (F, J, 4), element for element).
+        ``components``: the same frames as (4, J, F), when the caller has them that way."""
         parents = self.rig.parents
         child = np.flatnonzero(parents >= 0)
-        q = np.ascontiguousarray(np.asarray(world_q, float).transpose(2, 1, 0))  # (4, J, F)
+        q = components if components is not None else \
+            np.ascontiguousarray(np.asarray(world_q, float).transpose(2, 1, 0))  # (4, J, F)
         off = self.local_offsets[child]
         offs = rot._qrot(tuple(q[k][parents[child]] for k in range(4)),
                          tuple(off[:, k:k + 1] for k in range(3)))  # 3 x (C, F)
@@ -723,7 +746,11 @@ def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
     # root translation, scaled; ground alignment after contacts are known
     hip_src = src.heads[:, rig.index("Hip")]
     root = hip_src * scale
-    fk_parts = solver.fk_parts(world_q)
+    world_cm = np.empty((4, J, F))  # the solve's world frames, component-major
+    for j, w_c in world_c.items():
+        for k in range(4):
+            world_cm[k, j] = w_c[k]
+    fk_parts = solver.fk_parts(world_q, world_cm)
 
     # contacts on the source ankles
     feet = [rig.index("Left_Foot"), rig.index("Right_Foot")]
@@ -738,16 +765,16 @@ def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
         else:
             offset = -float(np.percentile(sole.min(axis=1), 5))
         root = root + np.array([0.0, offset, 0.0])
-    heads, tails = solver.fk(root, world_q, fk_parts)  # same frames, shifted root
-
-    if opts.ik_legs:
-        world_q, euler_app, local_q = _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads,
-                                              tails, contacts, m.frame_time, opts)
+    if opts.ik_legs:  # the leg IK reads the thigh and foot heads and the foot tails only
+        ik_joints = [rig.index(f"{s}_{n}") for s in ("Left", "Right") for n in ("Thigh", "Foot")]
+        world_q, euler_app, local_q = _leg_ik(solver, rig, root, world_q, euler_app, local_q,
+                                              *solver.fk_points(root, fk_parts, ik_joints),
+                                              contacts, m.frame_time, opts)
         legs = [rig.index(f"{s}_{n}") for s in ("Left", "Right") for n in ("Thigh", "Shin", "Foot")]
         fk_parts = solver.fk_parts_update(fk_parts, world_q, legs)
         if opts.ground:  # the hip lift needs only the feet: their heights, then one full FK
             root = _lift_root(solver, rig, root, fk_parts, m.frame_time)
-        heads, tails = solver.fk(root, world_q, fk_parts)
+    heads, tails = solver.fk(root, world_q, fk_parts)
     if opts.ik_arms:
         world_q, euler_app, local_q = _arm_ik(solver, rig, root, world_q, euler_app, local_q, heads,
                                               src, scale)
@@ -795,12 +822,13 @@ def _lift_root(solver, rig, root, fk_parts, frame_time):
 
 
 def _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads, tails, contacts, frame_time, opts):
+    """CCD on both legs; ``heads``/``tails``: {joint: (F, 3)} of the thighs and feet at least."""
     F = world_q.shape[0]
     fps = 1.0 / frame_time
     blend = max(1, int(round(opts.blend_seconds * fps)))
     for side_i, side in enumerate(("Left", "Right")):
         kt, ks, kf = (rig.index(f"{side}_{n}") for n in ("Thigh", "Shin", "Foot"))
-        ankle = heads[:, kf].copy()
+        ankle = heads[kf].copy()
         goal = ankle.copy()
         if opts.foot_lock:
             w, run = contacts_mod.lock_weights(contacts[:, side_i], blend)
@@ -811,7 +839,7 @@ def _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads, tails, contac
                 target = locks[np.maximum(run, 0)]
                 goal = np.where((run >= 0)[:, None], ankle + w[:, None] * (target - ankle), ankle)
         # floor: ankle and toe never below their rest heights over y = 0
-        toe = tails[:, kf]
+        toe = tails[kf]
         lift = np.maximum.reduce([np.zeros(F), rig.heads[kf, 1] - goal[:, 1],
                                   rig.tails[kf, 1] - (toe[:, 1] + goal[:, 1] - ankle[:, 1])])
         goal[:, 1] += lift
@@ -832,7 +860,7 @@ def _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads, tails, contac
         clamp_c = _clamp_3dof_components(rig.joints[kt], world_q[active, rig.parents[kt]],
                                          solver.c[kt], pf) if opts.limits else None
 
-        w_new, th_new = ik_mod.ccd_two_bone(heads[active, kt], wt, solver.c[ks], theta,
+        w_new, th_new = ik_mod.ccd_two_bone(heads[kt][active], wt, solver.c[ks], theta,
                                             rig.lengths[kt], rig.lengths[ks], goal[active],
                                             limits=(np.radians(lo), np.radians(hi)),
                                             clamp_upper=clamp if opts.limits and clamp_c is None else None,

@@ -440,8 +440,18 @@ def _vadd_scaled(a, s, b):
 
 def _vdot(a, b):
     out = a[0] * b[0]
-    for k in range(1, len(a)):
-        out = out + a[k] * b[k]
+    if len(a) > 1:
+        t = a[1] * b[1]
+        if type(out) is np.ndarray and type(t) is np.ndarray and out.shape == t.shape:
+            # the same left-to-right sum, in place (fewer temporaries: this runs in every loop)
+            out += t
+            for k in range(2, len(a)):
+                np.multiply(a[k], b[k], out=t)
+                out += t
+            return out
+        out = out + t
+        for k in range(2, len(a)):
+            out = out + a[k] * b[k]
     return out
 
 
@@ -452,12 +462,57 @@ def _vnorm(a):
 def _cross(a, b):
     a0, a1, a2 = a
     b0, b1, b2 = b
+    x, t = a1 * b2, a2 * b1
+    if type(x) is np.ndarray and type(t) is np.ndarray and x.shape == t.shape:
+        try:  # the same products and differences, in place
+            x -= t
+            y = a2 * b0
+            np.multiply(a0, b2, out=t)
+            y -= t
+            z = a0 * b1
+            np.multiply(a1, b0, out=t)
+            z -= t
+            return (x, y, z)
+        except ValueError:  # components that broadcast to more than x's shape
+            pass
     return (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
 
 
 def _qmul(a, b):
     aw, ax, ay, az = a
     bw, bx, by, bz = b
+    w, t = aw * bw, ax * bx
+    if type(w) is np.ndarray and type(t) is np.ndarray and w.shape == t.shape:
+        try:  # the same products and left-to-right sums, in place
+            w -= t
+            np.multiply(ay, by, out=t)
+            w -= t
+            np.multiply(az, bz, out=t)
+            w -= t
+            x = aw * bx
+            np.multiply(ax, bw, out=t)
+            x += t
+            np.multiply(ay, bz, out=t)
+            x += t
+            np.multiply(az, by, out=t)
+            x -= t
+            y = aw * by
+            np.multiply(ax, bz, out=t)
+            y -= t
+            np.multiply(ay, bw, out=t)
+            y += t
+            np.multiply(az, bx, out=t)
+            y += t
+            z = aw * bz
+            np.multiply(ax, by, out=t)
+            z += t
+            np.multiply(ay, bx, out=t)
+            z -= t
+            np.multiply(az, bw, out=t)
+            z += t
+            return (w, x, y, z)
+        except ValueError:  # components that broadcast to more than w's shape
+            pass
     return (aw * bw - ax * bx - ay * by - az * bz,
             aw * bx + ax * bw + ay * bz - az * by,
             aw * by - ax * bz + ay * bw + az * bx,

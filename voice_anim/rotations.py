@@ -313,10 +313,23 @@ def _qmatrix_entry(w, x, y, z, r: int, c: int) -> np.ndarray:
     v = (x, y, z)
     if r == c:
         a, b = v[(r + 1) % 3], v[(r + 2) % 3]
+        s, t = a * a, b * b
+        if _same_arrays(s, t):  # the same operations, in place
+            s += t
+            s *= 2
+            return np.subtract(1, s, out=s)
         return 1 - 2 * (a * a + b * b)
     k = 3 - r - c  # the third axis
     pair = v[r] * v[c] if r < c else v[c] * v[r]
     # m[r, c] = 2 (v_r v_c -+ w v_k): minus when (r, c) is a cyclic pair (0,1), (1,2), (2,0)
+    wv = w * v[k]
+    if _same_arrays(pair, wv):
+        if (c - r) % 3 == 1:
+            pair -= wv
+        else:
+            pair += wv
+        pair *= 2
+        return pair
     return 2 * (pair - w * v[k]) if (c - r) % 3 == 1 else 2 * (pair + w * v[k])
 
 
@@ -422,6 +435,15 @@ def bvh_channel_order_to_applied(channel_axes: str) -> str:
 # Each mirrors the function of the same name above operation for operation (so the values are
 # identical), on tuples of contiguous component arrays (w, x, y, z) / (x, y, z): component-major
 # data avoids the strided access of (..., 4) arrays. Used by the IK and the source FK.
+def _same_arrays(*xs) -> bool:
+    """All ndarrays of one shape: the in-place variants below may then reuse them."""
+    first = xs[0]
+    if type(first) is not np.ndarray:
+        return False
+    shape = first.shape
+    return all(type(x) is np.ndarray and x.shape == shape for x in xs[1:])
+
+
 def _comps(a: np.ndarray) -> tuple:
     return tuple(np.ascontiguousarray(a[..., k]) for k in range(a.shape[-1]))
 
@@ -528,6 +550,22 @@ def _qmul_axis_x(q, angle, cos_sin=None):
     else:
         c, s = cos_sin
     w, x, y, z = q
+    r0, t = w * c, x * s
+    if _same_arrays(r0, t):
+        try:  # the same products and sums, in place
+            r0 -= t
+            r1 = x * c
+            np.multiply(w, s, out=t)
+            r1 += t
+            r2 = y * c
+            np.multiply(z, s, out=t)
+            r2 += t
+            r3 = z * c
+            np.multiply(y, s, out=t)
+            r3 -= t
+            return (r0, r1, r2, r3)
+        except ValueError:
+            pass
     return (w * c - x * s, x * c + w * s, y * c + z * s, z * c - y * s)
 
 
@@ -577,6 +615,15 @@ def _qrot(q, v):
     w, u = q[0], q[1:]
     t = tuple(2.0 * c for c in _cross(u, v))
     ut = _cross(u, t)
+    if _same_arrays(*t, *ut) and (type(w) is not np.ndarray or w.shape == t[0].shape):
+        try:  # the same sums in place: (v + w t) + u x t, t no longer needed
+            for tk, vk, utk in zip(t, v, ut):
+                tk *= w
+                tk += vk
+                tk += utk
+            return t
+        except ValueError:
+            pass
     return tuple(v[k] + w * t[k] + ut[k] for k in range(3))
 
 
@@ -586,6 +633,20 @@ def _qrot_y(q, length):
     w, x, y, z = q
     t0 = 2.0 * -(z * length)
     t2 = 2.0 * (x * length)
+    r0, tmp = w * t0, y * t2
+    if _same_arrays(r0, tmp, t0, t2):
+        try:  # the same products and sums, in place
+            r0 += tmp
+            r1 = z * t0
+            np.multiply(x, t2, out=tmp)
+            r1 -= tmp
+            r1 += length
+            r2 = w * t2
+            np.multiply(y, t0, out=tmp)
+            r2 -= tmp
+            return (r0, r1, r2)
+        except ValueError:
+            pass
     return (w * t0 + y * t2, length + (z * t0 - x * t2), w * t2 - y * t0)
 
 
@@ -594,4 +655,18 @@ def _qrot_x(q):
     w, x, y, z = q
     t1 = 2.0 * z
     t2 = 2.0 * -y
+    r0, tmp = y * t2, z * t1
+    if _same_arrays(r0, tmp, t1, t2):
+        try:  # the same products and sums, in place
+            r0 -= tmp
+            r0 += 1.0
+            r1 = w * t1
+            np.multiply(x, t2, out=tmp)
+            r1 -= tmp
+            r2 = w * t2
+            np.multiply(x, t1, out=tmp)
+            r2 += tmp
+            return (r0, r1, r2)
+        except ValueError:
+            pass
     return (1.0 + (y * t2 - z * t1), w * t1 - x * t2, w * t2 + x * t1)

@@ -360,3 +360,68 @@ def test_xz_projection_compares_solutions_only_where_needed():
         # differ by an ulp between runs of the very same code (SVML or libm by memory layout)
         assert np.allclose(rt._project(P, joint, v), _project_xz_both_solutions(P, joint, v),
                            rtol=0.0, atol=1e-12)
+
+
+def test_in_place_component_helpers_equal_the_plain_formulas():
+    """The in-place component helpers give the plain expressions' values (signs of zero too),
+    for arrays, scalars and broadcasting shapes, and leave their inputs alone."""
+    rng = np.random.default_rng(4)
+
+    def plain_cross(a, b):
+        return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+    def plain_qmul(a, b):
+        aw, ax, ay, az = a
+        bw, bx, by, bz = b
+        return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
+
+    def plain_qrot(q, v):
+        t = tuple(2.0 * c for c in plain_cross(q[1:], v))
+        ut = plain_cross(q[1:], t)
+        return tuple(v[k] + q[0] * t[k] + ut[k] for k in range(3))
+
+    def plain_entry(w, x, y, z, r, c):
+        v = (x, y, z)
+        if r == c:
+            a, b = v[(r + 1) % 3], v[(r + 2) % 3]
+            return 1 - 2 * (a * a + b * b)
+        k = 3 - r - c
+        pair = v[r] * v[c] if r < c else v[c] * v[r]
+        return 2 * (pair - w * v[k]) if (c - r) % 3 == 1 else 2 * (pair + w * v[k])
+
+    def same(a, b):
+        a, b = (a if isinstance(a, tuple) else (a,)), (b if isinstance(b, tuple) else (b,))
+        return all(np.shape(x) == np.shape(y) and np.array_equal(x, y) and
+                   np.array_equal(np.signbit(x), np.signbit(y)) for x, y in zip(a, b))
+
+    def comps(shape, n):
+        return tuple(np.float64(rng.normal()) if not shape else rng.normal(size=shape) for _ in range(n))
+
+    shapes = [(), (6,), (3, 5), (3, 1)]
+    for sa in shapes:
+        for sb in shapes:
+            try:
+                np.broadcast_shapes(sa, sb)
+            except ValueError:
+                continue
+            a, b = comps(sa, 4), comps(sb, 4)
+            if sa:
+                a[1][::2] = -0.0  # signs of zero must come through
+            keep = [np.copy(x) for x in a + b]
+            c, s = np.cos(b[0]), np.sin(b[0])
+            assert same(rot._qmul(a, b), plain_qmul(a, b))
+            assert same(rot._cross(a[1:], b[1:]), plain_cross(a[1:], b[1:]))
+            assert same(rot._vdot(a, b), ((a[0] * b[0] + a[1] * b[1]) + a[2] * b[2]) + a[3] * b[3])
+            assert same(rot._vdot(a[1:], b[1:]), (a[1] * b[1] + a[2] * b[2]) + a[3] * b[3])
+            assert same(rot._qrot(a, b[1:]), plain_qrot(a, b[1:]))
+            w, x, y, z = a
+            assert same(rot._qmul_axis_x(a, None, (c, s)), (w * c - x * s, x * c + w * s, y * c + z * s, z * c - y * s))
+            t0, t2 = 2.0 * -(z * b[0]), 2.0 * (x * b[0])
+            assert same(rot._qrot_y(a, b[0]), (w * t0 + y * t2, b[0] + (z * t0 - x * t2), w * t2 - y * t0))
+            t1, t2 = 2.0 * z, 2.0 * -y
+            assert same(rot._qrot_x(a), (1.0 + (y * t2 - z * t1), w * t1 - x * t2, w * t2 + x * t1))
+            for r in range(3):
+                for col in range(3):
+                    assert same(rot._qmatrix_entry(*a, r, col), plain_entry(*a, r, col))
+            assert all(same(x, k) for x, k in zip(a + b, keep))

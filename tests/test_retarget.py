@@ -272,6 +272,15 @@ def test_fast_rotation_paths_equal_the_array_functions():
             rot.axis_quat(order[1], v[:, 1]), rot.axis_quat(order[0], v[:, 0]))))
     assert np.array_equal(rot.vnorm(v), np.linalg.norm(v, axis=-1))
     assert np.array_equal(rot.vdot(u, v), np.sum(u * v, axis=-1))
+    # wrap_angle == (x + pi) % (2 pi) - pi, seams, signed zeros, nan/inf and far angles included
+    two = 2 * np.pi
+    seams = [-3 * np.pi, -np.pi, np.pi, -0.0, 0.0, two - np.pi, np.nextafter(3 * np.pi, 0), 3 * np.pi,
+             np.nextafter(-two, 0) - np.pi, np.nextafter(two, 0) - np.pi, np.nan, np.inf, 1e10]
+    with np.errstate(invalid="ignore"):
+        for x in (np.array(seams), np.array(seams[:9]), rng.uniform(-3 * np.pi, 3 * np.pi, (300, 4)),
+                  rng.uniform(0, two, 500) - rng.uniform(-np.pi, np.pi, 500), np.float64(0.3), np.array([])):
+            got, want = rot.wrap_angle(x), (x + np.pi) % two - np.pi
+            assert np.array_equal(got, want, equal_nan=True) and np.array_equal(np.signbit(got), np.signbit(want))
     # unwrap: columns with and without steps of pi, -0.0, nan, one frame
     ang = rot.unwrap_frames(np.cumsum(rng.normal(scale=0.6, size=(400, 5, 3)), axis=0))
     ang = (ang + np.pi) % (2 * np.pi) - np.pi

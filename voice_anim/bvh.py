@@ -339,8 +339,9 @@ def _continuous_euler_degrees(local_quaternions, n_joints: int, applied: str) ->
         alt = [e[0] + np.pi, np.pi - e[1], e[2] + np.pi]
         d_same = np.abs(wrap(e[0][1:] - e[0][:-1])) + np.abs(wrap(e[1][1:] - e[1][:-1])) + \
             np.abs(wrap(e[2][1:] - e[2][:-1]))
-        d_flip = np.abs(wrap(alt[0][1:] - e[0][:-1])) + np.abs(wrap(alt[1][1:] - e[1][:-1])) + \
-            np.abs(wrap(alt[2][1:] - e[2][:-1]))
+        flip_wrap = rot.wrap_angle  # = wrap(), faster on these differences
+        d_flip = np.abs(flip_wrap(alt[0][1:] - e[0][:-1])) + np.abs(flip_wrap(alt[1][1:] - e[1][:-1])) + \
+            np.abs(flip_wrap(alt[2][1:] - e[2][:-1]))
         flipped = d_flip + 1e-6 < d_same
         state = np.concatenate([np.zeros((1,) + flipped.shape[1:], bool),
                                 np.cumsum(flipped, axis=0) % 2 == 1], axis=0)

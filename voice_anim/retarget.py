@@ -329,7 +329,7 @@ _TWIST_SLACK_DEG = 45.0  # how far the direction correction may move a 2-DOF joi
 
 
 def _wrap(x):
-    return (x + np.pi) % (2 * np.pi) - np.pi
+    return rot.wrap_angle(x)  # (x + pi) % (2 pi) - pi
 
 
 def _limit(joint, axis: str, x: np.ndarray) -> np.ndarray:

@@ -23,6 +23,7 @@ __all__ = [
     "qbetween", "qto_matrix", "qfrom_matrix", "qfrom_euler", "qto_euler", "matrix_from_euler",
     "matrix_to_euler", "qcontinuous", "unwrap_euler", "qangle", "bvh_channel_order_to_applied",
     "qslerp", "axis_quat", "qmul_axis", "qaxis", "vdot", "vnorm", "rowsum", "unwrap_frames",
+    "wrap_angle",
 ]
 
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
@@ -392,7 +393,7 @@ def unwrap_euler(e: np.ndarray, order: str = "XYZ", axis: int = 0, *, alternativ
     if alternatives:
         alt = np.stack([e[..., 0] + np.pi, np.pi - e[..., 1], e[..., 2] + np.pi], axis=-1)
         d_same = rowsum(np.abs(wrap(e[1:] - e[:-1])))
-        d_flip = rowsum(np.abs(wrap(alt[1:] - e[:-1])))
+        d_flip = rowsum(np.abs(wrap_angle(alt[1:] - e[:-1])))  # = wrap(), faster on these
         flipped = d_flip + 1e-6 < d_same
         state = np.concatenate([np.zeros((1,) + flipped.shape[1:], bool),
                                 np.cumsum(flipped, axis=0) % 2 == 1], axis=0)
@@ -416,6 +417,23 @@ def unwrap_frames(p: np.ndarray) -> np.ndarray:
     if len(jumps):
         out[:, jumps] = np.unwrap(flat[:, jumps], axis=0)
     return out.reshape(p.shape)
+
+
+_TWO_PI = 2 * np.pi
+
+
+def wrap_angle(x: np.ndarray) -> np.ndarray:
+    """``(x + pi) % (2 pi) - pi``, the same values (signed zeros too). For x in [-3 pi, 3 pi)
+    numpy's float remainder is fmod (exact) plus one correction: ``x + pi`` itself on [0, 2 pi),
+    plus 2 pi below it, minus 2 pi (exact there) above; computed directly, that is about twice
+    as fast as fmod when many values need the correction (angle alternatives such as a + pi).
+    Anything else (nan, inf, far angles) takes the remainder."""
+    v = x + np.pi
+    if type(v) is not np.ndarray or not v.size or not (v.min() >= -_TWO_PI and v.max() < 2 * _TWO_PI):
+        return v % _TWO_PI - np.pi
+    r = np.where(v < 0, v + _TWO_PI, np.where(v >= _TWO_PI, v - _TWO_PI, v))
+    r -= np.pi
+    return r
 
 
 def qslerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:

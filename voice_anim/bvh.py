@@ -286,11 +286,14 @@ class Motion:
         and root positions (F,3). Every joint gets ``rotation_channels`` (BVH listing order, e.g.
         ``'ZXY'``); roots also get ``Xposition Yposition Zposition``. ``positions`` (F,J,3), if
         given, adds full position channels to every joint (Bandai-Namco style). Euler values are
-        made continuous."""
+        made continuous. ``local_quaternions`` may also be a tuple of its four (F,J) components."""
         names = list(names)
         parents = np.asarray(parents, dtype=np.int64)
         offsets = np.asarray(offsets, float).reshape(len(names), 3)
-        F = np.asarray(local_quaternions).reshape(-1, len(names), 4).shape[0]
+        if isinstance(local_quaternions, tuple):
+            F = np.shape(local_quaternions[0])[0]
+        else:
+            F = np.asarray(local_quaternions).reshape(-1, len(names), 4).shape[0]
         root_positions = np.asarray(root_positions, float).reshape(F, -1)
         applied = rot.bvh_channel_order_to_applied(rotation_channels)
         eul = _continuous_euler_degrees(local_quaternions, len(names), applied)[..., ::-1]  # listing order
@@ -315,9 +318,12 @@ class Motion:
 def _continuous_euler_degrees(local_quaternions, n_joints: int, applied: str) -> np.ndarray:
     """(F, J, 3) degrees in ``applied`` order of ``rot.unwrap_euler(rot.qto_euler(
     rot.qcontinuous(q), applied))``: the same operations on component-major (F, J) arrays."""
-    q = np.asarray(local_quaternions, float).reshape(-1, n_joints, 4)
-    c = [np.ascontiguousarray(q[..., k]) for k in range(4)]
-    F = q.shape[0]
+    if isinstance(local_quaternions, tuple):  # the four (F, J) components
+        c = [np.ascontiguousarray(x, dtype=float).reshape(-1, n_joints) for x in local_quaternions]
+    else:
+        q = np.asarray(local_quaternions, float).reshape(-1, n_joints, 4)
+        c = [np.ascontiguousarray(q[..., k]) for k in range(4)]
+    F = c[0].shape[0]
     if F >= 2:  # qcontinuous: hemisphere flips along the frames
         dots = c[0][1:] * c[0][:-1]
         for k in range(1, 4):

@@ -986,11 +986,14 @@ def result_to_motion(result: RetargetResult, rig: Rig = RIG, *, rotation_channel
     # conjugation by a unit quaternion keeps w and rotates the vector part: (P_w, R_rest P_v)
     m = rot.qto_matrix(rot.qfrom_matrix(rig.rest_frames))  # (16,3,3)
     pq = np.asarray(result.local_quaternions, float)
-    lq = np.empty_like(pq)
-    lq[..., 0] = pq[..., 0]
-    px, py, pz = pq[..., 1], pq[..., 2], pq[..., 3]
+    pw, px, py, pz = (np.ascontiguousarray(pq[..., k]) for k in range(4))  # (F, 16) each
+    lq = [pw]
     for a in range(3):
-        lq[..., 1 + a] = m[:, a, 0] * px + m[:, a, 1] * py + m[:, a, 2] * pz
+        v = m[:, a, 0] * px
+        v += m[:, a, 1] * py
+        v += m[:, a, 2] * pz
+        lq.append(v)
+    lq = tuple(lq)  # the components of the BVH local quaternions (from_arrays takes them so)
     end_sites = []
     has_child = set(int(p) for p in rig.parents if p >= 0)
     for j in range(len(rig.names)):

@@ -420,7 +420,7 @@ class PocketsphinxEngine(_Engine):
     #: verification support a command needs, by its number of content words (1, 2, 3+);
     #: a 3+-word command is also accepted when its grammar path scores VERIFY_MARGIN (log-1.0001
     #: units per frame) above the verification path: no garbage-word reading fits the speech
-    SUPPORT_NEEDED = {1: 0.294, 2: 0.25, 3: 0.2}
+    SUPPORT_NEEDED = {1: 0.33, 2: 0.25, 3: 0.2}
     VERIFY_MARGIN = 10.0
 
     def __init__(self, grammar: Grammar, model_dir: str | None = None,

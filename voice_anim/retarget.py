@@ -933,6 +933,26 @@ def _qmul_axis_left(q, axis: str, angle):
     v = q[1:]
     qk, q1, q2 = v[k], v[(k + 1) % 3], v[(k + 2) % 3]
     out = [None] * 4
+    r0, t = w * c, qk * s
+    if rot._same_arrays(r0, t):
+        try:  # the same products and sums, in place
+            r0 -= t
+            out[0] = r0
+            r = qk * c
+            np.multiply(w, s, out=t)
+            r += t
+            out[1 + k] = r
+            r = q1 * c
+            np.multiply(q2, s, out=t)
+            r -= t
+            out[1 + (k + 1) % 3] = r
+            r = q2 * c
+            np.multiply(q1, s, out=t)
+            r += t
+            out[1 + (k + 2) % 3] = r
+            return tuple(out)
+        except ValueError:
+            pass
     out[0] = w * c - qk * s
     out[1 + k] = qk * c + w * s
     out[1 + (k + 1) % 3] = q1 * c - q2 * s

@@ -103,10 +103,8 @@ def qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     out = np.empty(np.broadcast_shapes(a.shape, b.shape))
     aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
     bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    out[..., 0] = aw * bw - ax * bx - ay * by - az * bz
-    out[..., 1] = aw * bx + ax * bw + ay * bz - az * by
-    out[..., 2] = aw * by - ax * bz + ay * bw + az * bx
-    out[..., 3] = aw * bz + ax * by - ay * bx + az * bw
+    for k, comp in enumerate(_qmul((aw, ax, ay, az), (bw, bx, by, bz))):  # the same sums
+        out[..., k] = comp
     return out
 
 
@@ -168,11 +166,8 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``np.cross`` for (..., 3) arrays without its generic overhead."""
     a, b = _dense(a), _dense(b)
     out = np.empty(np.broadcast_shapes(np.shape(a), np.shape(b)))
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    out[..., 0] = a1 * b2 - a2 * b1
-    out[..., 1] = a2 * b0 - a0 * b2
-    out[..., 2] = a0 * b1 - a1 * b0
+    for k, comp in enumerate(_cross((a[..., 0], a[..., 1], a[..., 2]), (b[..., 0], b[..., 1], b[..., 2]))):
+        out[..., k] = comp  # the same products and differences
     return out
 
 

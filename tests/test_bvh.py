@@ -205,7 +205,11 @@ def test_numpy_row_formatting_is_printf_text():
     blocks = [np.array(edge + [-v for v in edge]).reshape(-1, 2),
               rng.uniform(-200, 200, (300, 51)),
               10 ** rng.uniform(-8, 8, (300, 9)) * rng.choice([-1, 1], (300, 9)),
-              np.array([[0.0]]), np.array([1.5, -2.5, 3.25])]
+              np.array([[0.0]]), np.array([1.5, -2.5, 3.25]),
+              # no integer part of 1000 or more (the narrower cells): tiny values, nan, inf
+              rng.uniform(-999, 999, (200, 9)), np.array([[np.nan, 1e-5, -6.9e-05, 7e-06, -0.5, 0.0]]),
+              (rng.integers(1, 100, 400) / 1e6 * rng.choice([-1, 1], 400)).reshape(-1, 8),
+              np.array([[np.inf, 0.1, -999.9994]])]
     for scale in (1e6, 1e5, 1e4, 1e3, 1e2, 10.0, 1.0):
         ties = rng.integers(-10 ** 7, 10 ** 7, 4000) * 10 + 5  # ...5 at every digit position
         blocks += [(ties / scale).reshape(-1, 8), (rng.integers(-10 ** 9, 10 ** 9, 4000) / scale).reshape(-1, 8)]

@@ -738,7 +738,14 @@ def _g6_tables() -> tuple[np.ndarray, ...]:
     frac2 = table([strip0(k) if k else nul for k in range(1000)] + [f"{k:03d}" for k in range(1000)])
     frac3 = table([strip0(k).ljust(3, "\0") + " " for k in range(1000)] +
                   [strip0(k).ljust(3, "\0") + "\n" for k in range(1000)])
-    return sign_hi, lo, frac1, frac2, frac3
+    # the four-word cells of a block without integer parts of 1000 or more: sign and units in
+    # one word ([2001 + k] / [2100 + k] and frac1_4[1999 + k]: tiny values split 3 + 4)
+    sign_lo = table([b"\0" + f"{k}".encode().rjust(3, b"\0") for k in range(1000)] +
+                    [b"-" + f"{k}".encode().rjust(3, b"\0") for k in range(1000)] + [b"\x01\0\0\0"] +
+                    [b"\0" + t[:3].encode() for t in tiny] + [b"-" + t[:3].encode() for t in tiny])
+    frac1_4 = frac1.copy()
+    frac1_4[2000:] = table([t[3:] for t in tiny])
+    return sign_hi, lo, frac1, frac2, frac3, sign_lo, frac1_4
 
 
 _G6 = _g6_tables()
@@ -758,7 +765,7 @@ def _format_g6(data: np.ndarray) -> str:
     notation without trailing zeros; the exponents -6 and -5 of the rounded values are the 99
     values ``k 1e-6`` (a table of Python's text). The rest (exponents >= 6, non-finite values)
     is formatted by Python."""
-    sign_hi, lo_t, frac1, frac2, frac3 = _G6
+    sign_hi, lo_t, frac1, frac2, frac3, sign_lo, frac1_4 = _G6
     n_rows, n_cols = data.shape
     x = data.ravel()
     with np.errstate(invalid="ignore"):
@@ -797,25 +804,38 @@ def _format_g6(data: np.ndarray) -> str:
     hi, lo = np.divmod(ip, np.uint32(1000))
     f1, f23 = np.divmod(fp, np.uint32(1_000_000))
     f2, f3 = np.divmod(f23, np.uint32(1000))
-    i0 = hi + np.where(x < 0, 1000, 0)
-    i1 = lo + np.where(hi > 0, 1000, 0)
+    neg = np.where(x < 0, 1000, 0)
     i2 = f1 + np.where(f23 > 0, 1000, 0)
-    if tiny.any():
-        i1[tiny] = 2000 + K[tiny]
+    any_tiny = tiny.any()
+    if any_tiny:
         i2[tiny] = 1999 + K[tiny]
     fallback = ~(ok | tiny)
     any_fallback = fallback.any()
-    if any_fallback:
-        i0[fallback] = 2000
-        i1[fallback] = 2000
     last = np.zeros((n_rows, n_cols), np.int64)
     last[:, -1] = 1000
-    cells = np.empty((x.shape[0], 5), np.uint32)
-    cells[:, 0] = sign_hi[i0]
-    cells[:, 1] = lo_t[i1]
-    cells[:, 2] = frac1[i2]
-    cells[:, 3] = frac2[f2 + np.where(f3 > 0, 1000, 0)]
-    cells[:, 4] = frac3[f3 + last.ravel()]
+    wide = bool(hi.any())  # an integer part of 1000 or more: a word for its thousands
+    cells = np.empty((x.shape[0], 5 if wide else 4), np.uint32)
+    if wide:
+        i0 = hi + neg
+        i1 = lo + np.where(hi > 0, 1000, 0)
+        if any_tiny:
+            i1[tiny] = 2000 + K[tiny]
+        if any_fallback:
+            i0[fallback] = 2000
+            i1[fallback] = 2000
+        cells[:, 0] = sign_hi[i0]
+        cells[:, 1] = lo_t[i1]
+        cells[:, 2] = frac1[i2]
+    else:
+        i0 = lo + neg
+        if any_tiny:
+            i0[tiny] = 2000 + K[tiny] + neg[tiny] // 1000 * 99
+        if any_fallback:
+            i0[fallback] = 2000
+        cells[:, 0] = sign_lo[i0]
+        cells[:, 1] = frac1_4[i2]
+    cells[:, -2] = frac2[f2 + np.where(f3 > 0, 1000, 0)]
+    cells[:, -1] = frac3[f3 + last.ravel()]
     text = cells.astype("<u4", copy=False).tobytes().translate(None, b"\0").decode("ascii")
     if not any_fallback:
         return text

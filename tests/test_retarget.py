@@ -281,6 +281,13 @@ def test_fast_rotation_paths_equal_the_array_functions():
                   rng.uniform(0, two, 500) - rng.uniform(-np.pi, np.pi, 500), np.float64(0.3), np.array([])):
             got, want = rot.wrap_angle(x), (x + np.pi) % two - np.pi
             assert np.array_equal(got, want, equal_nan=True) and np.array_equal(np.signbit(got), np.signbit(want))
+    # cos_sin == (np.cos, np.sin), rows of +-0 skipped
+    rows = rng.normal(size=(6, 40))
+    rows[1], rows[3], rows[4, ::2], rows[5, 7] = 0.0, -0.0, -0.0, np.nan
+    for x in (rows, rows[1], rows[3], rows[0], np.zeros((3, 4, 5)), np.array(0.25), np.array([])):
+        for got, want in zip(rot.cos_sin(x), (np.cos(x), np.sin(x))):
+            assert got.shape == want.shape and np.array_equal(got, want, equal_nan=True)
+            assert np.array_equal(np.signbit(got), np.signbit(want))
     # unwrap: columns with and without steps of pi, -0.0, nan, one frame
     ang = rot.unwrap_frames(np.cumsum(rng.normal(scale=0.6, size=(400, 5, 3)), axis=0))
     ang = (ang + np.pi) % (2 * np.pi) - np.pi

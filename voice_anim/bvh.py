@@ -144,11 +144,12 @@ class Motion:
             # axis_quat(axes[0]) then right products with the next axes (rotations.qmul_axis)
             half = 0.5 * ang[:, 0]
             zero = np.zeros_like(half)
-            q = [np.cos(half), zero, zero, zero]
-            q[1 + "XYZ".index(axes[0])] = np.sin(half)
+            c, s = rot.cos_sin(half)  # np.cos/np.sin, skipping channels that stay at zero
+            q = [c, zero, zero, zero]
+            q[1 + "XYZ".index(axes[0])] = s
             for k in range(1, len(axes)):
                 half = 0.5 * ang[:, k]
-                c, s = np.cos(half), np.sin(half)
+                c, s = rot.cos_sin(half)
                 a = "XYZ".index(axes[k])
                 w, v = q[0], q[1:]
                 qk, q1, q2 = v[a], v[(a + 1) % 3], v[(a + 2) % 3]

@@ -23,7 +23,7 @@ __all__ = [
     "qbetween", "qto_matrix", "qfrom_matrix", "qfrom_euler", "qto_euler", "matrix_from_euler",
     "matrix_to_euler", "qcontinuous", "unwrap_euler", "qangle", "bvh_channel_order_to_applied",
     "qslerp", "axis_quat", "qmul_axis", "qaxis", "vdot", "vnorm", "rowsum", "unwrap_frames",
-    "wrap_angle",
+    "wrap_angle", "cos_sin",
 ]
 
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
@@ -108,12 +108,35 @@ def qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+def cos_sin(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(np.cos(x), np.sin(x))``, the same values, without the (slow, scalar) trigonometry on
+    rows (along the first axis) that are all zeros, e.g. a locked axis's angles or an unused
+    channel: cos(+-0) is 1 and sin(+-0) is +-0 exactly."""
+    x = np.asarray(x, float)
+    if x.ndim == 0 or not x.size:
+        return np.cos(x), np.sin(x)
+    moving = x.reshape(x.shape[0], -1).any(axis=1) if x.ndim > 1 else np.array([x.any()])
+    if moving.all():
+        return np.cos(x), np.sin(x)
+    c, s = np.ones_like(x), x.copy()
+    if x.ndim == 1:
+        return c, s
+    rows = np.flatnonzero(moving)
+    if len(rows):
+        c[rows] = np.cos(x[rows])
+        s[rows] = np.sin(x[rows])
+    return c, s
+
+
+_cos_sin = cos_sin  # for the functions whose cos_sin argument hides the name
+
+
 def qmul_axis(q: np.ndarray, axis: str, angle: np.ndarray, *, left: bool = False) -> np.ndarray:
     """``q * axis_quat(axis, angle)`` (or ``axis_quat(axis, angle) * q`` with ``left``) without
     building the sparse axis quaternion: 8 products instead of 16."""
     q = _dense(q)
     half = 0.5 * np.asarray(angle, float)
-    c, s = np.cos(half), np.sin(half)
+    c, s = cos_sin(half)
     out = np.empty(np.broadcast_shapes(q.shape, c.shape + (4,)))
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     k = _AXIS[axis]
@@ -183,8 +206,7 @@ def axis_quat(axis: str, angle: np.ndarray) -> np.ndarray:
     """Quaternion of a rotation by ``angle`` about the basis axis ``'X'``, ``'Y'`` or ``'Z'``."""
     angle = np.asarray(angle, float)
     q = np.zeros(angle.shape + (4,))
-    q[..., 0] = np.cos(0.5 * angle)
-    q[..., 1 + _AXIS[axis]] = np.sin(0.5 * angle)
+    q[..., 0], q[..., 1 + _AXIS[axis]] = cos_sin(0.5 * angle)
     return q
 
 
@@ -558,8 +580,7 @@ def _qmul_axis_x(q, angle, cos_sin=None):
     """``q * axis_quat('X', angle)`` (rotations.qmul_axis); ``cos_sin``: the cosine and sine of
     ``angle / 2`` when the caller has them."""
     if cos_sin is None:
-        half = 0.5 * np.asarray(angle, float)
-        c, s = np.cos(half), np.sin(half)
+        c, s = _cos_sin(0.5 * np.asarray(angle, float))
     else:
         c, s = cos_sin
     w, x, y, z = q

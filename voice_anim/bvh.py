@@ -154,10 +154,18 @@ class Motion:
                 w, v = q[0], q[1:]
                 qk, q1, q2 = v[a], v[(a + 1) % 3], v[(a + 2) % 3]
                 nq = [None] * 4
-                nq[0] = w * c - qk * s
-                nq[1 + a] = qk * c + w * s
-                nq[1 + (a + 1) % 3] = q1 * c + q2 * s
-                nq[1 + (a + 2) % 3] = q2 * c - q1 * s
+                t = qk * s  # the same products and sums as qmul_axis, in place
+                nq[0] = w * c
+                nq[0] -= t
+                np.multiply(w, s, out=t)
+                nq[1 + a] = qk * c
+                nq[1 + a] += t
+                np.multiply(q2, s, out=t)
+                nq[1 + (a + 1) % 3] = q1 * c
+                nq[1 + (a + 1) % 3] += t
+                np.multiply(q1, s, out=t)
+                nq[1 + (a + 2) % 3] = q2 * c
+                nq[1 + (a + 2) % 3] -= t
                 q = nq
             for dst, val in zip(out, q):
                 dst[idx] = val

@@ -235,8 +235,8 @@ class Motion:
             ut = rot._cross(u, t)
             for k in range(3):
                 wp[k][idx] = wp[k][par] + (v[k] + q_p[0] * t[k] + ut[k])
-        return (sub, np.ascontiguousarray(np.stack(wq, axis=-1).transpose(1, 0, 2)),
-                np.ascontiguousarray(np.stack(wp, axis=-1).transpose(1, 0, 2)))
+        # (F, K, .) in one interleaving copy each
+        return sub, np.stack([c.T for c in wq], axis=-1), np.stack([c.T for c in wp], axis=-1)
 
     def world_positions(self) -> np.ndarray:
         return self.world_transforms()[1]

@@ -550,9 +550,9 @@ class _Solver:
                 for a in range(3):
                     heads[a, j] = heads[a, p] + offs[a][k]
                 k += 1
-        tails = np.stack([heads[a] + rotated[a] for a in range(3)], axis=-1).transpose(1, 0, 2)
-        heads = heads.transpose(2, 1, 0)
-        return np.ascontiguousarray(heads), np.ascontiguousarray(tails)
+        # (F, J, 3) in one interleaving copy each
+        tails = np.stack([(heads[a] + rotated[a]).T for a in range(3)], axis=-1)
+        return np.stack([heads[a].T for a in range(3)], axis=-1), tails
 
     def fk_heights(self, root_pos: np.ndarray, parts, joints) -> tuple[np.ndarray, np.ndarray]:
         """The Y components of :meth:`fk`'s heads and tails of ``joints`` only, (F, n) each: the

@@ -9,6 +9,10 @@ words (Speech Commands dataset, P. Warden, CC BY 4.0) and pure noise. Beside our
 same run measures a naive baseline: the engine restricted to the phrase list, nothing else
 (pocketsphinx JSGF over the phrases, vosk with the phrase list), on the same files.
 
+Settings were chosen on three "tuning" voices per language; the table also splits accuracy
+into those and the other three ("held out"), and (full run) measures voices never used for
+any choice ("unseen": two more espeak-ng English voices and two Korean variants).
+
 Latency: a few commands are joined with 1.2 s pauses and played in real time through
 WavFileSource -> Listener; latency = time the Recognition is queued - time the speech ended
 (speech end = last sample of the clean synthesized utterance).
@@ -35,6 +39,10 @@ EN_PHRASES = ["walk", "run", "stop", "turn left", "turn right", "turn around", "
               "add an obstacle", "remove obstacle", "select character one", "select character two",
               "select character three", "select all", "follow character one", "faster", "slower",
               "jump", "kick", "dance", "wave", "undo"]
+#: voices the recognizer settings were tuned on; the other benchmark voices are held out
+TUNING_VOICES = {"en": {"en-us", "en+f3", "en-us+f2"}, "ko": {"ko", "ko+m7", "ko+m3"}}
+#: voices used for no choice at all (full run only)
+UNSEEN_VOICES = {"en": audio.EN_VOICES[6:8], "ko": [("ko+m5", 150), ("ko+f5", 170)]}
 KO_PHRASES = ["걸어", "뛰어", "멈춰", "왼쪽 돌아", "오른쪽 돌아", "목표로 가", "장애물 추가",
               "캐릭터 둘 선택", "점프", "발차기", "빨리", "천천히", "취소"]
 
@@ -99,6 +107,10 @@ def evaluate(lang, quick):
         for pi, text in enumerate(phrases):
             for snr in (None, 15.0):
                 in_grammar.append(audio.synth(text, voice, wpm, snr_db=snr, seed=vi * 100 + pi))
+    unseen = [] if quick else [
+        audio.synth(text, voice, wpm, snr_db=snr, seed=(vi + 6) * 100 + pi)
+        for vi, (voice, wpm) in enumerate(UNSEEN_VOICES[lang])
+        for pi, text in enumerate(phrases) for snr in (None, 15.0)]
     oog = [audio.synth(t, v, s) for t in oog_texts for v, s in voices[:2]]
     oog += [audio.synth(t, v, s, snr_db=15.0, seed=i) for i, t in enumerate(oog_texts) for v, s in voices[2:3]]
     noise = [audio.noise_clip(1.5, level, seed) for seed, level in enumerate((200.0, 1000.0, 3000.0))]
@@ -109,7 +121,7 @@ def evaluate(lang, quick):
     for name, fn in (("ours", lambda p: speech.recognize_file(p, recognizer=ours)), ("naive", naive)):
         t0 = time.perf_counter()
         proc, dur = 0.0, 0.0
-        ok = clean_ok = noisy_ok = 0
+        ok = clean_ok = noisy_ok = tune_ok = tune_n = 0
         wrong = []
         for u in in_grammar:
             t = time.perf_counter()
@@ -121,6 +133,8 @@ def evaluate(lang, quick):
             ok += good
             clean_ok += good and u.snr_db is None
             noisy_ok += good and u.snr_db is not None
+            tune_n += u.voice in TUNING_VOICES[lang]
+            tune_ok += good and u.voice in TUNING_VOICES[lang]
             if not good and name == "ours":
                 wrong.append((u.voice, u.snr_db, u.text, getattr(r, "text", "")))
 
@@ -130,6 +144,10 @@ def evaluate(lang, quick):
                 r = fn(p)
                 hits += (r.command if isinstance(r, speech.Recognition) else r) is not None
             return hits
+        unseen_ok = 0
+        for u in unseen:
+            r = fn(u.path)
+            unseen_ok += (r.command if isinstance(r, speech.Recognition) else r) == grammar.parse(u.text)
         fa_sent, fa_real, fa_noise = fa([u.path for u in oog]), fa(real_non), fa(noise)
         stop_ok = 0
         for p in real_stop:
@@ -138,6 +156,9 @@ def evaluate(lang, quick):
         n_oog = len(oog) + len(real_non) + len(noise)
         rows[name] = dict(acc=ok / len(in_grammar), clean=clean_ok / (len(in_grammar) / 2),
                           noisy=noisy_ok / (len(in_grammar) / 2), n=len(in_grammar),
+                          tuning=tune_ok / max(tune_n, 1),
+                          held=(ok - tune_ok) / max(len(in_grammar) - tune_n, 1),
+                          unseen=unseen_ok / len(unseen) if unseen else float("nan"),
                           fa=(fa_sent + fa_real + fa_noise) / n_oog, fa_sent=f"{fa_sent}/{len(oog)}",
                           fa_real=f"{fa_real}/{len(real_non)}", fa_noise=f"{fa_noise}/{len(noise)}",
                           stop=f"{stop_ok}/{len(real_stop)}" if real_stop else "-",
@@ -185,13 +206,16 @@ def main(argv=None):
     for lang in langs:
         engine, rows = evaluate(lang, args.quick)
         print(f"\n== {lang} ({engine}) ==")
-        print(f"{'recognizer':<10} {'acc':>6} {'clean':>6} {'noisy':>6} {'FA':>6} {'FA sent':>8} "
-              f"{'FA real':>8} {'FA noise':>8} {'stop':>5} {'RTF':>6}")
+        print(f"{'recognizer':<10} {'acc':>6} {'clean':>6} {'noisy':>6} {'tuning':>6} {'held':>6} "
+              f"{'unseen':>6} {'FA':>6} {'FA sent':>8} {'FA real':>8} {'FA noise':>8} {'stop':>5} {'RTF':>6}")
         for name, r in rows.items():
-            print(f"{name:<10} {r['acc']:6.1%} {r['clean']:6.1%} {r['noisy']:6.1%} {r['fa']:6.1%} "
+            print(f"{name:<10} {r['acc']:6.1%} {r['clean']:6.1%} {r['noisy']:6.1%} {r['tuning']:6.1%} "
+                  f"{r['held']:6.1%} {r['unseen']:6.1%} {r['fa']:6.1%} "
                   f"{r['fa_sent']:>8} {r['fa_real']:>8} {r['fa_noise']:>8} {r['stop']:>5} {r['rtf']:6.3f}")
         lat = rows["ours"]["latency"]
-        print(f"in-grammar utterances: {rows['ours']['n']} ({len(audio.EN_VOICES[:6])} voices x clean/noisy)")
+        print(f"in-grammar utterances: {rows['ours']['n']} (6 voices x clean/noisy); tuning voices: "
+              f"{', '.join(sorted(TUNING_VOICES[lang]))}; unseen voices: "
+              f"{', '.join(v for v, _ in UNSEEN_VOICES[lang])}" + (" (skipped: --quick)" if args.quick else ""))
         print(f"streaming latency (ours, WavFileSource realtime -> Listener): median "
               f"{lat['median_ms']:.0f} ms, max {lat['max_ms']:.0f} ms, correct {lat['correct']}")
         wrong = rows["ours"]["wrong"]

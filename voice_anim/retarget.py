@@ -675,7 +675,8 @@ def reference_frames(src: SourceSkeleton, rig: Rig = RIG) -> np.ndarray:
 
 
 def _desired_frames(src: SourceSkeleton, rig: Rig, solver: _Solver) -> np.ndarray:
-    """(F,16,4) desired world bone frames (directions exact, twist from the rules above)."""
+    """(16,F,4) desired world bone frames, joint-major (directions exact, twist from the rules
+    above)."""
     names = rig.names
     i = {n: k for k, n in enumerate(names)}
     d_src = src.directions  # (F,16,3)
@@ -684,7 +685,7 @@ def _desired_frames(src: SourceSkeleton, rig: Rig, solver: _Solver) -> np.ndarra
     # swing the reference onto the exact direction (component-major, same values as
     # qmul(qbetween(qrot(w_ref, Y), d_src), w_ref))
     y_ref = rot._qrot_y(w_ref_c, 1.0)
-    w_des = np.stack(rot._qmul(rot._qbetween(y_ref, rot._comps(d_src)), w_ref_c), axis=-1)
+    w_des = np.stack([c.T for c in rot._qmul(rot._qbetween(y_ref, rot._comps(d_src)), w_ref_c)], axis=-1)
     # twist rules
     h = src.heads
     hip_lat = h[:, i["Left_Thigh"]] - h[:, i["Right_Thigh"]]
@@ -693,11 +694,11 @@ def _desired_frames(src: SourceSkeleton, rig: Rig, solver: _Solver) -> np.ndarra
         k = i[name]
         x_rest = rig.rest_frames[k][:, 0]  # (1,0,0) for both
         # lateral hint expressed so that the rig's rest X maps onto it
-        w_des[:, k] = _frame_quat(d_src[:, k], lat * np.sign(x_rest[0] or 1.0))
+        w_des[k] = _frame_quat(d_src[:, k], lat * np.sign(x_rest[0] or 1.0))
     for upper, lower in _HINGE_PARENT.items():
         ku, kl = i[upper], i[lower]
         u, f = d_src[:, ku], d_src[:, kl]
-        x_ref = rot.qrot(w_des[:, ku], _X)
+        x_ref = rot.qrot(w_des[ku], _X)
         hint = _plane_normal(u, f, x_ref)
         if upper.endswith("Thigh"):
             # a straight leg takes its twist from the plane of shin and foot (toe direction)
@@ -705,7 +706,7 @@ def _desired_frames(src: SourceSkeleton, rig: Rig, solver: _Solver) -> np.ndarra
             foot_n = _plane_normal(foot, f, x_ref)
             w_knee = _bend_weight(u, f)
             hint = w_knee[:, None] * hint + (1 - w_knee[:, None]) * foot_n
-        w_des[:, ku] = _frame_quat(u, hint)
+        w_des[ku] = _frame_quat(u, hint)
     return w_des
 
 
@@ -726,10 +727,9 @@ def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
     F, J = src.heads.shape[0], len(rig.names)
     scale = (rig.lengths[rig.index("Left_Thigh")] + rig.lengths[rig.index("Left_Shin")]) / max(src.leg_length, 1e-9)
 
-    w_des = _desired_frames(src, rig, solver)
-    d_src = src.directions
     # the top-down solve on joint-major (J, F, .) arrays: each joint's frames are contiguous
-    w_des_jm = np.ascontiguousarray(w_des.transpose(1, 0, 2))
+    w_des_jm = _desired_frames(src, rig, solver)
+    d_src = src.directions
     d_src_jm = np.ascontiguousarray(d_src.transpose(1, 0, 2))
     euler_jm = np.zeros((J, F, 3))
     local_jm = np.empty((J, F, 4))

@@ -74,8 +74,13 @@ def ccd_two_bone(root, w_upper, c_quat, theta, len_upper, len_lower, goal,
         u = _vsub(end, knee)
         g = _vsub(G, knee)
         du, dg = _vdot(u, axis), _vdot(g, axis)
-        u_p = tuple(uk - ak * du for uk, ak in zip(u, axis))
-        g_p = tuple(gk - ak * dg for gk, ak in zip(g, axis))
+        # u - axis (u . axis), g likewise (in place: the same products and differences)
+        u_p, g_p = [], []
+        for uk, gk, ak in zip(u, g, axis):
+            r = ak * du
+            u_p.append(np.subtract(uk, r, out=r))
+            r = ak * dg
+            g_p.append(np.subtract(gk, r, out=r))
         phi = np.arctan2(_vdot(axis, _cross(u_p, g_p)), _vdot(u_p, g_p))
         theta = np.clip(theta + phi, lo, hi)
         cs = half_cos_sin(theta)  # also the next iteration's (theta only changes here)

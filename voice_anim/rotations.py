@@ -513,7 +513,8 @@ def _vdot(a, b):
 
 
 def _vnorm(a):
-    return np.sqrt(_vdot(a, a))
+    s = _vdot(a, a)
+    return np.sqrt(s, out=s) if type(s) is np.ndarray else np.sqrt(s)
 
 
 def _cross(a, b):
@@ -620,7 +621,8 @@ def _qnormalize(q):
 
 def _unit(v):
     """``v / max(|v|, 1e-12)``, as qbetween normalises its arguments."""
-    n = np.maximum(_vnorm(v), 1e-12)
+    n = _vnorm(v)
+    n = np.maximum(n, 1e-12, out=n) if type(n) is np.ndarray else np.maximum(n, 1e-12)
     return tuple(c / n for c in v)
 
 
@@ -631,7 +633,7 @@ def _qbetween(u, v, v_unit=None):
     d = _vdot(un, vn)
     c = _cross(un, vn)
     q = [1.0 + d, c[0], c[1], c[2]]
-    opposite = (1.0 + d) < 1e-9
+    opposite = q[0] < 1e-9  # (1.0 + d) < 1e-9
     if np.any(opposite):
         uo = np.stack([c_[opposite] for c_ in un], axis=-1)
         alt = np.where(np.abs(uo[:, :1]) < 0.9, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))

@@ -82,7 +82,8 @@ def ccd_two_bone(root, w_upper, c_quat, theta, len_upper, len_lower, goal,
             r = ak * dg
             g_p.append(np.subtract(gk, r, out=r))
         phi = np.arctan2(_vdot(axis, _cross(u_p, g_p)), _vdot(u_p, g_p))
-        theta = np.clip(theta + phi, lo, hi)
+        phi += theta  # theta + phi
+        theta = np.clip(phi, lo, hi, out=phi)
         cs = half_cos_sin(theta)  # also the next iteration's (theta only changes here)
         # 2) upper bone: shortest arc from the current end direction to the goal direction
         end = _vadd(knee, _qrot_y(_qmul_axis_x(w_uc, theta, cs), y_low))

@@ -907,8 +907,7 @@ def _clamp_3dof_components(joint, w_parent: np.ndarray, c: np.ndarray, pf: np.nd
         P = ik_mod._qnormalize(ik_mod._qmul(c_inv, ik_mod._qmul(wp_inv_c, w)))
         e = list(rot.euler_from_components(*P, order))
         alt = [_wrap(e[0] + np.pi), _wrap(np.pi - e[1]), _wrap(e[2] + np.pi)]
-        pick = (np.abs(alt[0]) + np.abs(alt[1]) + np.abs(alt[2])) < \
-            (np.abs(e[0]) + np.abs(e[1]) + np.abs(e[2]))
+        pick = _abs_sum(alt) < _abs_sum(e)  # (|a0| + |a1|) + |a2|, the same sums
         e = [np.where(pick, a_, e_) for a_, e_ in zip(alt, e)]
         for k, lo, hi in bounds:
             e[k] = np.clip(e[k], lo, hi)
@@ -922,6 +921,16 @@ def _clamp_3dof_components(joint, w_parent: np.ndarray, c: np.ndarray, pf: np.nd
         return ik_mod._qmul(pf_c, tuple(q))
 
     return clamp
+
+
+def _abs_sum(v):
+    """``(|v0| + |v1|) + |v2|`` (in place on fresh arrays)."""
+    out = np.abs(v[0])
+    t = np.abs(v[1])
+    out += t
+    np.abs(v[2], out=t)
+    out += t
+    return out
 
 
 def _qmul_axis_left(q, axis: str, angle):

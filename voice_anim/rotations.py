@@ -368,12 +368,28 @@ def euler_from_components(w, x, y, z, order: str):
     component arrays (the core of :func:`qto_euler`)."""
     i, j, k = (_AXIS[a] for a in order)
     sign = 1.0 if (j - i) % 3 == 1 else -1.0
-    sb = np.clip(-sign * _qmatrix_entry(w, x, y, z, k, i), -1.0, 1.0)
-    b = np.arcsin(sb)
-    cb = np.sqrt(np.maximum(0.0, 1.0 - sb * sb))
+    sb = _qmatrix_entry(w, x, y, z, k, i)
+    if type(sb) is np.ndarray:  # the same operations, in place on the fresh matrix entries
+        sb *= -sign
+        np.clip(sb, -1.0, 1.0, out=sb)
+        b = np.arcsin(sb)
+        cb = sb * sb
+        np.subtract(1.0, cb, out=cb)
+        np.maximum(0.0, cb, out=cb)
+        np.sqrt(cb, out=cb)
+        m_kj = _qmatrix_entry(w, x, y, z, k, j)
+        m_kj *= sign
+        a = np.arctan2(m_kj, _qmatrix_entry(w, x, y, z, k, k))
+        m_ji = _qmatrix_entry(w, x, y, z, j, i)
+        m_ji *= sign
+        c = np.arctan2(m_ji, _qmatrix_entry(w, x, y, z, i, i))
+    else:
+        sb = np.clip(-sign * sb, -1.0, 1.0)
+        b = np.arcsin(sb)
+        cb = np.sqrt(np.maximum(0.0, 1.0 - sb * sb))
+        a = np.arctan2(sign * _qmatrix_entry(w, x, y, z, k, j), _qmatrix_entry(w, x, y, z, k, k))
+        c = np.arctan2(sign * _qmatrix_entry(w, x, y, z, j, i), _qmatrix_entry(w, x, y, z, i, i))
     gimbal = cb < 1e-7
-    a = np.arctan2(sign * _qmatrix_entry(w, x, y, z, k, j), _qmatrix_entry(w, x, y, z, k, k))
-    c = np.arctan2(sign * _qmatrix_entry(w, x, y, z, j, i), _qmatrix_entry(w, x, y, z, i, i))
     if np.any(gimbal):
         a_g = np.arctan2(-sign * _qmatrix_entry(w, x, y, z, j, k), _qmatrix_entry(w, x, y, z, j, j))
         a = np.where(gimbal, a_g, a)

@@ -657,9 +657,20 @@ def _plane_normal(a: np.ndarray, b: np.ndarray, fallback: np.ndarray) -> np.ndar
 def reference_frames(src: SourceSkeleton, rig: Rig = RIG) -> np.ndarray:
     """(F,16,4) rest-aligned source frames ``S(t) * A`` (see step 3 of the module docstring):
     what each rig bone's world frame would be if the rig had every DOF of the source."""
+    ref_c = _reference_components(src, rig)
+    if src._ref_cache[1] is None:  # the stacked array, built when first asked for (metrics)
+        ref = np.stack(ref_c, axis=-1)
+        ref.flags.writeable = False  # shared by every caller
+        src._ref_cache = (rig, ref, ref_c)
+    return src._ref_cache[1]
+
+
+def _reference_components(src: SourceSkeleton, rig: Rig) -> tuple:
+    """:func:`reference_frames` as its four (F,16) components (what the solve reads), cached on
+    ``src`` per rig."""
     cached = src._ref_cache
     if cached is not None and cached[0] is rig:
-        return cached[1]
+        return cached[2]
     g = _facing_rotation(src.rest_heads, rig)
     rest_q = rot.qfrom_matrix(rig.rest_frames)
     tgt_dir = rig.tails - rig.heads
@@ -668,10 +679,8 @@ def reference_frames(src: SourceSkeleton, rig: Rig = RIG) -> np.ndarray:
     A = rot.qmul(rot.qconj(src.rest_rotations), rot.qmul(q_align, rot.qmul(g, rest_q)))
     # component-major product (rotations._qmul: the same values as rot.qmul(src.rotations, A))
     ref_c = rot._qmul(rot._comps(src.rotations), tuple(A[:, k] for k in range(4)))
-    ref = np.stack(ref_c, axis=-1)
-    ref.flags.writeable = False  # shared by every caller
-    src._ref_cache = (rig, ref, ref_c)
-    return ref
+    src._ref_cache = (rig, None, ref_c)
+    return ref_c
 
 
 def _desired_frames(src: SourceSkeleton, rig: Rig, solver: _Solver) -> np.ndarray:
@@ -680,8 +689,7 @@ def _desired_frames(src: SourceSkeleton, rig: Rig, solver: _Solver) -> np.ndarra
     names = rig.names
     i = {n: k for k, n in enumerate(names)}
     d_src = src.directions  # (F,16,3)
-    reference_frames(src, rig)  # (F,16,4), kept on src with its components
-    w_ref_c = src._ref_cache[2]
+    w_ref_c = _reference_components(src, rig)  # reference_frames(), as components
     # swing the reference onto the exact direction (component-major, same values as
     # qmul(qbetween(qrot(w_ref, Y), d_src), w_ref))
     y_ref = rot._qrot_y(w_ref_c, 1.0)
@@ -846,6 +854,9 @@ def _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads, tails, contac
         active = rot.vnorm(goal - ankle) > 1e-6
         if not np.any(active):
             continue
+        n_active = int(active.sum())
+        if n_active == F:  # every frame: plain slices instead of boolean gathers (same values)
+            active = slice(None)
         wt = world_q[active, kt]
         theta = euler_app[active, ks, rig.joints[ks].rotation_order.index("X")]
         lo, hi = rig.joints[ks].limits.get("X", (0.0, 155.0))
@@ -865,7 +876,7 @@ def _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads, tails, contac
                                             limits=(np.radians(lo), np.radians(hi)),
                                             clamp_upper=clamp if opts.limits and clamp_c is None else None,
                                             clamp_upper_components=clamp_c)
-        foot_world = world_q[active, kf]  # keep the foot's world orientation
+        foot_world = np.ascontiguousarray(world_q[active, kf])  # keep the foot's world orientation
         # thigh (3 DOF): exact
         P = solver.local_from_world(kt, world_q[active, rig.parents[kt]], w_new)
         e = _project(P, rig.joints[kt], None, opts.limits)  # 3 DOF: limits only
@@ -875,7 +886,7 @@ def _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads, tails, contac
         local_q[active, kt] = q_t
         world_q[active, kt] = w_t
         # shin: hinge only
-        es = np.zeros((int(active.sum()), 3))
+        es = np.zeros((n_active, 3))
         es[:, rig.joints[ks].rotation_order.index("X")] = th_new
         euler_app[active, ks] = es
         q_s = rot.qfrom_euler(es, rig.joints[ks].rotation_order)

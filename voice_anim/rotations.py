@@ -399,9 +399,9 @@ def euler_from_components(w, x, y, z, order: str):
 
 def qcontinuous(q: np.ndarray, axis: int = 0) -> np.ndarray:
     """Flip quaternion signs along ``axis`` (frames) so neighbours lie in one hemisphere."""
-    q = np.moveaxis(np.array(q, float), axis, 0)
+    q = np.moveaxis(np.asarray(q, float), axis, 0)  # read only: the result is a new array
     if len(q) < 2:
-        return np.moveaxis(q, 0, axis)
+        return np.moveaxis(q.copy(), 0, axis)
     dots = vdot(q[1:], q[:-1])
     flips = np.cumsum(dots < 0, axis=0) % 2
     sign = np.concatenate([np.ones((1,) + flips.shape[1:]), 1.0 - 2.0 * flips], axis=0)
@@ -416,9 +416,9 @@ def unwrap_euler(e: np.ndarray, order: str = "XYZ", axis: int = 0, *, alternativ
     (the branch state is a running parity, so this is vectorized); then 2*pi jumps are unwrapped.
     ``e`` has the three angles on the last axis, in applied ``order``.
     """
-    e = np.moveaxis(np.array(e, float), axis, 0)
+    e = np.moveaxis(np.asarray(e, float), axis, 0)  # read only: the result is a new array
     if len(e) < 2:
-        return np.moveaxis(e, 0, axis)
+        return np.moveaxis(e.copy(), 0, axis)
 
     def wrap(x):
         return (x + np.pi) % (2 * np.pi) - np.pi

@@ -302,3 +302,38 @@ def test_segmenter_finds_utterances():
     assert len(starts) == 2 and len(ends) == 2
     for (s, e), a, b in zip(spans, starts, ends):
         assert a <= s + 0.05 and e <= b <= e + 0.4
+
+
+def test_segmenter_pause_event_starts_the_hangover():
+    """A ("pause", frame) event comes `pause` quiet frames into the final hangover, after all
+    the audio so far; the utterance then ends hangover - pause frames later."""
+    u = audio.synth("walk", "en-us", 160, pad=(0.3, 0.6))
+    x = speech.read_wav(u.path)
+    seg = speech.Segmenter()
+    events = []
+    for i in range(0, len(x), 320):
+        events += seg.process(x[i:i + 320])
+    kinds = [k for k, _ in events]
+    assert "pause" in kinds and kinds.index("pause") < kinds.index("end")
+    assert kinds[kinds.index("pause") - 1] == "audio"
+    pause = [v for k, v in events if k == "pause"][-1]
+    end = [v for k, v in events if k == "end"][0]
+    assert end - pause == seg.hangover - seg.pause
+
+
+def test_stream_decodes_at_the_pause_like_a_file(en_rec, monkeypatch):
+    """Streaming: the whole-utterance decode runs once, at the pause that begins the hangover
+    (speculation); its result is used at the end, and equals the file path's answer."""
+    phrases = ["turn right", "select all", "undo"]
+    utts = [audio.synth(t, "en-us", 165, pad=(0.0, 0.0)) for t in phrases]
+    path, spans = audio.concat([u.path for u in utts], gap=1.2)
+    calls = []
+    real = en_rec._decode_batch
+    monkeypatch.setattr(en_rec, "_decode_batch", lambda: calls.append(1) or real())
+    results = speech.recognize_samples(en_rec, speech.read_wav(path))
+    monkeypatch.undo()
+    assert [r.command for r in results] == [en_rec.grammar.parse(t) for t in phrases]
+    assert len(calls) == len(phrases)          # one decode each, all of them speculative
+    for t, r in zip(phrases, results):              # the same words as separate files
+        u = audio.synth(t, "en-us", 165)
+        assert speech.recognize_file(u.path, recognizer=en_rec).command == r.command

@@ -843,13 +843,9 @@ def recognize_samples(recognizer: SegmentedRecognizer, samples: np.ndarray,
     return out
 
 
-def recognize_utterance(recognizer: SegmentedRecognizer, samples: np.ndarray) -> Recognition:
-    """Decode a whole clip as ONE utterance (files, push-to-talk buffers).
-
-    The segmenter only finds the speech span (first onset to last offset), so a sentence with
-    pauses is judged as a whole instead of as separate command-sized pieces.
-    """
-    t0 = time.perf_counter()
+def _speech_span(recognizer: SegmentedRecognizer, samples: np.ndarray):
+    """Segment a clip: (utterance start frames, end frames, voiced frames, trailing frames a
+    stream would not decode)."""
     rs = recognizer.segmenter
     seg = Segmenter(hangover=rs.hangover, pause=rs.pause)
     starts, ends, voiced = [], [], 0
@@ -868,6 +864,18 @@ def recognize_utterance(recognizer: SegmentedRecognizer, samples: np.ndarray) ->
         # a stream decodes at the pause that starts the final hangover (speculation): the
         # same audio, so files and streams give the same answers
         cut = seg.hangover - seg.pause
+    return starts, ends, voiced, cut
+
+
+def recognize_utterance(recognizer: SegmentedRecognizer, samples: np.ndarray) -> Recognition:
+    """Decode a whole clip as ONE utterance (files, push-to-talk buffers).
+
+    The segmenter only finds the speech span (first onset to last offset), so a sentence with
+    pauses is judged as a whole instead of as separate command-sized pieces.
+    """
+    t0 = time.perf_counter()
+    samples = np.asarray(samples, np.int16)
+    starts, ends, voiced, cut = _speech_span(recognizer, samples)
     if not starts:
         return Recognition(text="", command=None, confidence=0.0,
                            seconds=time.perf_counter() - t0, start=0.0, end=0.0, reason="no speech")

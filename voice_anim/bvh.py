@@ -780,15 +780,18 @@ def _format_g6(data: np.ndarray) -> str:
     with np.errstate(invalid="ignore"):
         absx = np.abs(x)
         ok = absx < 999999.0  # False for nan/inf too
+        # below 1000 (what most frames hold), K < 1e9: the digit arithmetic fits uint32 (faster)
+        dt = np.uint32 if bool((absx < 999.9995).all()) else np.int64
+    pow10 = _POW10.astype(dt)[:10] if dt is np.uint32 else _POW10
     absx = np.where(ok, absx, 0.0)
-    K = np.rint(absx * 1e6).astype(np.int64)
+    K = np.rint(absx * 1e6).astype(dt)
     ok &= (K / 1e6) == absx
     tiny = ok & (K > 0) & (K < 100)
-    n = np.searchsorted(_POW10, K, side="right")  # digits of K (0 for K == 0)
+    n = np.searchsorted(pow10, K, side="right")  # digits of K (0 for K == 0)
     r = np.maximum(n - 6, 0)  # digits to drop
-    p10 = _POW10[r]
+    p10 = pow10[r]
     q, rem = np.divmod(K, p10)
-    half = p10 // 2  # 0 when nothing is dropped
+    half = p10 // dt(2)  # 0 when nothing is dropped
     up = rem > half
     tie = (r > 0) & (rem == half)
     if tie.any():
@@ -800,16 +803,18 @@ def _format_g6(data: np.ndarray) -> str:
         a_lo = a - a_hi
         err = (a_hi * 1e6 - prod) + a_lo * 1e6  # prod + err == a * 1e6 exactly
         d = (prod - K[t].astype(float)) + err  # the sign of a * 1e6 - K, exactly
-        up[t] = (d > 0) | ((d == 0) & (q[t] % 2 == 1))
-    q += up
-    carry = q == 1_000_000
-    q = np.where(carry, 100_000, q)
+        up[t] = (d > 0) | ((d == 0) & (q[t] % dt(2) == 1))
+    q += up.astype(dt)
+    carry = q == dt(1_000_000)
+    q = np.where(carry, dt(100_000), q)
     r = r + carry
     ok &= (r <= 6) & ((K == 0) | (K >= 100))
-    M = np.where(ok, q * _POW10[r + 3], 0)  # the printed value times 1e9 (0 if not ok)
-    ip, fp = np.divmod(M, 1_000_000_000)
-    ip = ip.astype(np.uint32)
-    fp = fp.astype(np.uint32)
+    # the printed value q 10^(r - 6): integer part and 9 fraction digits (0 where not ok)
+    r6 = np.minimum(r, 6)
+    ip, frac = np.divmod(q, pow10[6 - r6])
+    fp = frac * pow10[r6 + 3]
+    ip = np.where(ok, ip, 0).astype(np.uint32)
+    fp = np.where(ok, fp, 0).astype(np.uint32)
     hi, lo = np.divmod(ip, np.uint32(1000))
     f1, f23 = np.divmod(fp, np.uint32(1_000_000))
     f2, f3 = np.divmod(f23, np.uint32(1000))

@@ -348,9 +348,10 @@ def _best_first_angle(v: np.ndarray, second_axis: str, beta: np.ndarray) -> np.n
     return np.arctan2(w[:, 2], w[:, 1])
 
 
-def _project(P: np.ndarray, joint, v_local: np.ndarray, limits_3dof: bool = True) -> np.ndarray:
+def _project(P, joint, v_local: np.ndarray, limits_3dof: bool = True) -> np.ndarray:
     """Euler angles (N,3) in the joint's applied order, restricted to its DOF and limits, with
     the bone direction corrected towards ``v_local`` (source direction in the rest frame).
+    ``P``: the (N,4) local rotations, or their four component arrays.
 
     * 3 DOF: exact, or clamped to the joint limits the way Blender's Limit Rotation constraint
       does (``limits_3dof``).
@@ -362,7 +363,12 @@ def _project(P: np.ndarray, joint, v_local: np.ndarray, limits_3dof: bool = True
       or an elbow never bends backwards.
     """
     order = joint.rotation_order
-    e = rot.qto_euler(P, order)
+    if isinstance(P, tuple):  # its four components: qto_euler's operations on them
+        qn = rot._qnormalize(P)
+        e = np.empty((len(qn[0]), 3))
+        e[:, 0], e[:, 1], e[:, 2] = rot.euler_from_components(*qn, order)
+    else:
+        e = rot.qto_euler(P, order)
     free = np.array([a in joint.dof for a in order])
     if len(joint.dof) == 3:
         if not joint.limits or not limits_3dof:
@@ -523,7 +529,6 @@ class _Solver:
             wp = w_parent_c
             P = rot._qmul((c[0], -c[1], -c[2], -c[3]),
                           rot._qmul((wp[0], -wp[1], -wp[2], -wp[3]), rot._comps(w_des)))
-        P = np.stack(P, axis=-1)
         # qrot(pf_inv, d) = d + w t + u x t, t = 2 u x d
         d = rot._comps(d_des)
         u = pf_inv[1:]

@@ -267,6 +267,7 @@ def test_fast_rotation_paths_equal_the_array_functions():
     assert same(rot._qnormalize(c(q * 3.0)), rot.qnormalize(q * 3.0))
     assert same(rot._qmul_axis_x(c(q), v[:, 0]), rot.qmul(q, rot.axis_quat("X", v[:, 0])))
     for order in ("XYZ", "ZXY", "YZX"):
+        assert np.array_equal(np.stack(rot.qfrom_euler_components(v, order), axis=-1), rot.qfrom_euler(v, order))
         assert np.array_equal(rot.qto_euler(q, order), rot.matrix_to_euler(rot.qto_matrix(q), order))
         assert np.array_equal(rot.qfrom_euler(v, order), rot.qmul(rot.axis_quat(order[2], v[:, 2]), rot.qmul(
             rot.axis_quat(order[1], v[:, 1]), rot.axis_quat(order[0], v[:, 0]))))

@@ -536,9 +536,9 @@ class _Solver:
         ut = rot._cross(u, t)
         v_local = np.stack([d[k] + pf_inv[0] * t[k] + ut[k] for k in range(3)], axis=-1)
         e = _project(P, joint, v_local, limits_3dof)
-        q = rot.qfrom_euler(e, joint.rotation_order)
-        w_c = rot._qmul(pf, rot._comps(q))
-        return e, q, np.stack(w_c, axis=-1), w_c
+        q_c = rot.qfrom_euler_components(e, joint.rotation_order)  # = _comps(qfrom_euler(e))
+        w_c = rot._qmul(pf, q_c)
+        return e, np.stack(q_c, axis=-1), np.stack(w_c, axis=-1), w_c
 
     def fk(self, root_pos: np.ndarray, world_q: np.ndarray, parts=None) -> tuple[np.ndarray, np.ndarray]:
         """Heads and tails (F,16,3) from root positions and world bone frames. ``parts``: the
@@ -900,7 +900,7 @@ def _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads, tails, contac
         world_q[active, ks] = w_s
         # foot: re-solve to the old world frame
         d = rot.qrot(foot_world, _Y)
-        e, q, wq = solver.solve_joint(kf, w_s, foot_world, d)
+        e, q, wq, _ = solver.solve_joint_components(kf, rot._comps(w_s), foot_world, d)  # = solve_joint
         euler_app[active, kf], local_q[active, kf], world_q[active, kf] = e, q, wq
     return world_q, euler_app, local_q
 

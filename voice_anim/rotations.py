@@ -298,6 +298,31 @@ def qfrom_euler(angles: np.ndarray, order: str) -> np.ndarray:
     return q
 
 
+def qfrom_euler_components(angles: np.ndarray, order: str) -> tuple:
+    """:func:`qfrom_euler` as its four component arrays (w, x, y, z), the same operations."""
+    angles = np.asarray(angles, float)
+    shape = angles.shape[:-1]
+    if not order:
+        return (np.ones(shape), np.zeros(shape), np.zeros(shape), np.zeros(shape))
+    c, s = cos_sin(0.5 * angles[..., 0])
+    zero = np.zeros(shape)
+    q = [c, zero, zero, zero]  # axis_quat; the products below never write into their inputs
+    q[1 + _AXIS[order[0]]] = s
+    for i in range(1, len(order)):
+        c, s = cos_sin(0.5 * angles[..., i])
+        k = _AXIS[order[i]]
+        w, v = q[0], q[1:]
+        qk, q1, q2 = v[k], v[(k + 1) % 3], v[(k + 2) % 3]
+        # qmul_axis(left=True): axis_quat(axis, angle) * q
+        nq = [None] * 4
+        nq[0] = w * c - qk * s
+        nq[1 + k] = qk * c + w * s
+        nq[1 + (k + 1) % 3] = q1 * c - q2 * s
+        nq[1 + (k + 2) % 3] = q2 * c + q1 * s
+        q = nq
+    return tuple(q)
+
+
 def matrix_from_euler(angles: np.ndarray, order: str) -> np.ndarray:
     return qto_matrix(qfrom_euler(angles, order))
 

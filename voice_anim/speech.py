@@ -128,6 +128,7 @@ class Segmenter:
         self.utt_frames = 0
         self.voiced_frames = 0
         self.utt_start = 0
+        self.ended_quiet = False
         self._rest = np.zeros(0, np.int16)
 
     def _update_floor(self, e_db: float) -> None:
@@ -181,6 +182,8 @@ class Segmenter:
                 pending = []
                 events.append(("pause", self.frames_total))
             if self.run >= self.hangover or self.utt_frames >= self.max_frames:
+                # the last `hangover` frames were all quiet (not cut at max_frames)
+                self.ended_quiet = self.run >= self.hangover
                 events.append(("audio", np.concatenate(pending)))
                 pending = []
                 events.append(("end", self.frames_total))
@@ -307,7 +310,7 @@ class SegmentedRecognizer:
             if len(rest):
                 self._feed(rest)
             self._proc += time.perf_counter() - t0
-            self._pending.append(self._finish(self.segmenter.frames_total))
+            self._pending.append(self._finish(self.segmenter.frames_total, use_spec=False))
             self.segmenter.in_speech = False
             self.segmenter.run = 0
         return self._pending.popleft() if self._pending else None
@@ -340,7 +343,7 @@ class SegmentedRecognizer:
             return
         self._spec = (frame, self._decode_batch())
 
-    def _finish(self, end_frame: int) -> Recognition:
+    def _finish(self, end_frame: int, use_spec: bool = True) -> Recognition:
         t0 = time.perf_counter()
         seg = self.segmenter
         start = seg.utt_start * FRAME / SAMPLE_RATE
@@ -349,7 +352,8 @@ class SegmentedRecognizer:
         self.engine.voiced_frames = seg.voiced_frames
         if self.engine.batch:
             spec, self._spec = self._spec, None
-            if spec is not None and spec[0] == end_frame - (seg.hangover - (seg.pause or 0)):
+            if spec is not None and use_spec and seg.ended_quiet and \
+                    spec[0] == end_frame - (seg.hangover - (seg.pause or 0)):
                 # decoded at the pause that began this hangover: nothing was said since
                 text, command, conf, reason = spec[1]
             else:

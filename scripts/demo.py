@@ -79,8 +79,9 @@ def _summary_lines(summary: dict) -> list[str]:
                      f"({'clear' if ok else 'INSIDE THE DISC'})")
     heard = [c for c in summary["commands"] if "recognized" in c]
     if heard:
-        lines.append(f"recognized {sum(c['recognized'] for c in heard)} of {len(heard)} "
-                     f"recordings; the others were typed")
+        got = sum(c['recognized'] for c in heard)
+        lines.append(f"recognized {got} of {len(heard)} recordings"
+                     + ("; the others were typed" if got < len(heard) else ""))
     return lines
 
 

@@ -101,6 +101,26 @@ def test_noise_and_silence_trigger_nothing(en_rec):
     assert _cmd(en_rec, audio.noise_clip(1.0, 0.0, 9, kind="white")) is None
 
 
+def test_second_opinions_rescue_commands_the_verification_misheard(en_grammar):
+    """Tuning-voice utterances (the benchmark's own clips) whose first verification search
+    disagreed: the 6-Gaussian search / the verification N-best accept them, and the
+    consensus rule replaces the grammar search's "slower" by the "run" that was said."""
+    rec = speech.make_recognizer("pocketsphinx", "en")
+    cases = [("run", "en+f3", 175, 15.0, 201),        # grammar: slower; verification: run x3
+             ("stop", "en+f3", 175, None, 202),       # verification 1-best: slower
+             ("undo", "en-us", 165, 15.0, 20)]        # noise: the command covers 69%
+    ok = []
+    for text, voice, wpm, snr, seed in cases:
+        r = speech.recognize_file(audio.synth(text, voice, wpm, snr_db=snr, seed=seed).path,
+                                  recognizer=rec)
+        ok.append(r.command == en_grammar.parse(text))
+    assert sum(ok) >= 2, list(zip(cases, ok))
+    # the second opinions are decoded only when the first verification does not support
+    r = speech.recognize_file(audio.synth("walk", "en-us", 165).path, recognizer=rec)
+    assert r.command == {"action": "walk"}
+    assert rec.engine._second is None and "heard2" not in rec.engine.last
+
+
 def test_runtime_object_names_join_the_grammar(en_grammar):
     rec = speech.make_recognizer("pocketsphinx", "en", names=["Cube", "Zorglubax.001"])
     assert "zorglubax" in rec.missing_words          # not in cmudict: reported, not silently lost

@@ -17,8 +17,12 @@ Pipeline, the same for both engines::
   inside a sentence does not) and (2) the verification transcript supports it: the same
   phrase, the phrase among a few garbage words, or a similar phone string ("slower" ~ "slow
   the"); longer commands need less support, and a 3+-word command none when its grammar path
-  scores far above the verification path. When the grammar search ends inside a longer phrase
-  but the verification search heard one whole command, that command wins. The grammar search
+  scores far above the verification path. When the verification search does not support the
+  command, two second opinions decide (computed only then): the same verification search with
+  6 Gaussians per senone, and its N-best list's first entry (when the grammar's N-best agrees
+  and the grammar path scores above the verification path); a command the verification heard
+  exactly needs only 60% coverage. When the grammar search ends inside a longer phrase, or when
+  all three verification hypotheses heard one other whole command, that command wins. The grammar search
   alone accepts almost everything it hears (the naive baseline in ``bench/bench_speech.py``).
   (A free phone loop as a third, acoustic garbage model was tried and dropped: on held-out
   voices it rejected more commands than it saved false accepts, for 40% of the CPU time.)
@@ -426,6 +430,16 @@ class PocketsphinxEngine(_Engine):
     #: units per frame) above the verification path: no garbage-word reading fits the speech
     SUPPORT_NEEDED = {1: 0.33, 2: 0.25, 3: 0.2}
     VERIFY_MARGIN = 10.0
+    #: second opinions, run only when the first verification search does not support the
+    #: grammar's command (chosen on the 3 tuning voices + out-of-grammar material that is not
+    #: in the benchmark: other sentences and Speech Commands clips; no false accept more):
+    #: the same verification search with 6 Gaussians per senone (VERIFY_OPTIONS + this), and
+    #: the first entry of the verification search's N-best list (A* over its lattice, which
+    #: often differs from its 1-best path: "faster" where the 1-best says "stop")
+    VERIFY2_OPTIONS: dict = {"topn": 6}
+    #: coverage needed when a verification search heard exactly the command phrase (the
+    #: segmenter counts noise around the command as voiced: en-us + noise "undo" covers 69%)
+    MIN_COVERAGE_EXACT = 0.6
 
     def __init__(self, grammar: Grammar, model_dir: str | None = None,
                  garbage_mass: float = 0.15, min_coverage: float = 0.8,
@@ -459,6 +473,9 @@ class PocketsphinxEngine(_Engine):
         self.missing_words: list[str] = []
         self.grammar_dec = None
         self.verify_dec = None
+        self.verify2_dec = None
+        self._audio: list[bytes] = []
+        self._second: list[str] | None = None
         self.rebuild()
 
     def _config(self, **kw):
@@ -491,6 +508,10 @@ class PocketsphinxEngine(_Engine):
         self.verify_dec = self.ps.Decoder(self._config(dict=str(dict_file), lm=str(lm_file),
                                                        fwdflat=False, bestpath=False,
                                                        **self.VERIFY_OPTIONS))
+        self.verify2_dec = self.ps.Decoder(self._config(dict=str(dict_file), lm=str(lm_file),
+                                                        fwdflat=False, bestpath=False,
+                                                        **{**self.VERIFY_OPTIONS,
+                                                           **self.VERIFY2_OPTIONS}))
 
     # Both searches decode the whole utterance at once (batch CMN, which is what makes
     # short commands accurate): at the pause that may end it (speculatively, see Segmenter),
@@ -498,10 +519,34 @@ class PocketsphinxEngine(_Engine):
     def begin(self) -> None:
         self.grammar_dec.start_utt()
         self.verify_dec.start_utt()
+        self._audio: list[bytes] = []
 
     def feed(self, pcm: bytes, full: bool = False) -> None:
         self.grammar_dec.process_raw(pcm, False, full)
         self.verify_dec.process_raw(pcm, False, full)
+        self._audio.append(pcm)    # for the second verification search, run only when needed
+
+    def _second_opinions(self) -> tuple[str, str, bool]:
+        """(1-best of the 6-Gaussian verification search, the verification N-best's first
+        entry, whether the grammar search's N-best first entry is the same command), decoded
+        lazily: most commands never need them."""
+        if self._second is None:
+            nbest, agree = "", False
+            try:
+                top = next(iter(self.verify_dec.nbest()), None)
+                nbest = top.hypstr if top is not None else ""
+                gtop = next(iter(self.grammar_dec.nbest()), None) if nbest else None
+                agree = gtop is not None and self.grammar.parse(
+                    gtop.hypstr, self.names, self.clips) == self.grammar.parse(nbest, self.names, self.clips)
+            except Exception:  # noqa: BLE001 - no lattice (empty utterance)
+                pass
+            dec = self.verify2_dec
+            dec.start_utt()
+            dec.process_raw(b"".join(self._audio), False, True)
+            dec.end_utt()
+            h = dec.hyp()
+            self._second = (h.hypstr if h else "", nbest, agree)
+        return self._second
 
     @staticmethod
     def _margin(h1, h2, n_frames: int) -> float | None:
@@ -516,6 +561,7 @@ class PocketsphinxEngine(_Engine):
     def finish(self):
         self.grammar_dec.end_utt()
         self.verify_dec.end_utt()
+        self._second = None
         h1, h2 = self.grammar_dec.hyp(), self.verify_dec.hyp()
         self.word_frames = sum(sg.end_frame - sg.start_frame + 1 for sg in self.grammar_dec.seg()
                                if re.sub(r"\(\d+\)$", "", sg.word) in self.command_words) if h1 else 0
@@ -523,6 +569,12 @@ class PocketsphinxEngine(_Engine):
         heard = h2.hypstr if h2 else ""
         margin = self._margin(h1, h2, self.grammar_dec.n_frames())
         self.last = {"said": said, "heard": heard, "margin": margin}   # for diagnostics
+        try:
+            return self._decide(said, heard, margin)
+        finally:
+            self._audio = []
+
+    def _decide(self, said: str, heard: str, margin: float | None):
         command = self.grammar.parse(said, self.names, self.clips) if said else None
         if command is None:
             # the grammar search ended inside a longer phrase ("follow ..." for "run"); when the
@@ -531,11 +583,25 @@ class PocketsphinxEngine(_Engine):
             if heard_command is not None and said:
                 return heard, heard_command, 0.6, ""
             return heard or said, None, 0.0, "out of grammar"
-        support = self._confidence(command, said, heard)
         # coverage: the command's words must span the speech; a command found inside a
         # sentence leaves most voiced frames to silence/filler paths
         coverage = min(1.0, self.word_frames / max(getattr(self, "voiced_frames", 0), 1))
-        if coverage < self.min_coverage:
+        if coverage < self.MIN_COVERAGE_EXACT:
+            return said, command, 0.0, "command covers too little of the speech"
+        support = self._confidence(command, said, heard)
+        if support < 1.0 and (support < 0.5 or coverage < self.min_coverage):
+            # second opinions: another verification search; the verification N-best's top
+            # when the grammar search's N-best top is the same command and the grammar path
+            # scores above the verification path (a 0.1 s "no" came out as "kick" in all but
+            # the verification 1-best, which scored higher with "the")
+            alt, nbest, agree = self._second_opinions()
+            self.last.update(heard2=alt, nbest=nbest)
+            support = max(support, self._confidence(command, said, alt))
+            if support < 1.0 and coverage >= self.min_coverage and agree and \
+                    margin is not None and margin > 0.0 and \
+                    self.grammar.parse(nbest, self.names, self.clips) == command:
+                support = 1.0
+        if coverage < (self.MIN_COVERAGE_EXACT if support >= 1.0 else self.min_coverage):
             return said, command, 0.0, "command covers too little of the speech"
         if support >= 0.5:
             return said, command, support, ""
@@ -544,6 +610,14 @@ class PocketsphinxEngine(_Engine):
         if support >= self.SUPPORT_NEEDED[min(max(n_content, 1), 3)] or \
                 n_content >= 3 and margin is not None and margin >= self.VERIFY_MARGIN:
             return said, command, 0.5 + support / 2, ""
+        # all three verification hypotheses heard exactly one other whole command ("run" that
+        # the grammar search took for "slower"): the grammar search is the odd one out
+        if coverage >= self.min_coverage:
+            heard_command = self.grammar.parse(heard, self.names, self.clips) if heard else None
+            if heard_command is not None and all(
+                    h and self.grammar.parse(h, self.names, self.clips) == heard_command
+                    for h in self._second_opinions()[:2]):
+                return heard, heard_command, 0.6, ""
         return said, command, support, "garbage"
 
     def _confidence(self, command: dict, said: str, heard: str) -> float:

@@ -611,14 +611,21 @@ class PocketsphinxEngine(_Engine):
                 n_content >= 3 and margin is not None and margin >= self.VERIFY_MARGIN:
             return said, command, 0.5 + support / 2, ""
         # all three verification hypotheses heard exactly one other whole command ("run" that
-        # the grammar search took for "slower"): the grammar search is the odd one out
-        if coverage >= self.min_coverage:
+        # the grammar search took for "slower"), and its words span the speech as the grammar
+        # command's would have to: the grammar search is the odd one out
+        if coverage >= self.min_coverage and self._verify_coverage() >= self.min_coverage:
             heard_command = self.grammar.parse(heard, self.names, self.clips) if heard else None
             if heard_command is not None and all(
                     h and self.grammar.parse(h, self.names, self.clips) == heard_command
                     for h in self._second_opinions()[:2]):
                 return heard, heard_command, 0.6, ""
         return said, command, support, "garbage"
+
+    def _verify_coverage(self) -> float:
+        """Share of the voiced frames the verification 1-best's command words span."""
+        frames = sum(sg.end_frame - sg.start_frame + 1 for sg in (self.verify_dec.seg() or [])
+                     if re.sub(r"\(\d+\)$", "", sg.word) in self.command_words)
+        return min(1.0, frames / max(getattr(self, "voiced_frames", 0), 1))
 
     def _confidence(self, command: dict, said: str, heard: str) -> float:
         """How well the verification transcript supports the grammar's command, 0..1.

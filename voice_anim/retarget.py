@@ -559,6 +559,14 @@ class _Solver:
         tails = np.stack([(heads[a] + rotated[a]).T for a in range(3)], axis=-1)
         return np.stack([heads[a].T for a in range(3)], axis=-1), tails
 
+    def _chain_down(self, j) -> list[int]:
+        """The non-root joints from the root down to ``j`` (``j`` last)."""
+        parents, chain, k = self.rig.parents, [], int(j)
+        while parents[k] >= 0:
+            chain.append(k)
+            k = int(parents[k])
+        return chain[::-1]
+
     def fk_heights(self, root_pos: np.ndarray, parts, joints) -> tuple[np.ndarray, np.ndarray]:
         """The Y components of :meth:`fk`'s heads and tails of ``joints`` only, (F, n) each: the
         same sums in the same order (the root, then each ancestor's offset down the chain)."""
@@ -568,13 +576,8 @@ class _Solver:
         root_y = np.asarray(root_pos, float)[:, 1]
         hy, ty = [], []
         for j in joints:
-            chain = []
-            k = int(j)
-            while parents[k] >= 0:
-                chain.append(k)
-                k = int(parents[k])
             h = root_y
-            for c in reversed(chain):
+            for c in self._chain_down(j):
                 h = h + offs[1][row[c]]
             hy.append(h)
             ty.append(h + rotated[1][int(j)])
@@ -589,13 +592,8 @@ class _Solver:
         root_c = np.asarray(root_pos, float)
         heads, tails = {}, {}
         for j in joints:
-            chain = []
-            k = int(j)
-            while parents[k] >= 0:
-                chain.append(k)
-                k = int(parents[k])
             h = [root_c[:, a] for a in range(3)]
-            for c in reversed(chain):
+            for c in self._chain_down(j):
                 h = [h[a] + offs[a][row[c]] for a in range(3)]
             heads[int(j)] = np.stack(h, axis=-1)
             tails[int(j)] = np.stack([h[a] + rotated[a][int(j)] for a in range(3)], axis=-1)

@@ -65,6 +65,18 @@ def test_korean_with_vosk():
     assert rows[1]["command"] is None
 
 
+def test_korean_default_engine_is_pocketsphinx():
+    """Without --engine/--model, Korean runs through pocketsphinx (English phones)."""
+    path = audio.synth("취소", "ko", 160).path
+    oog = audio.synth("오늘 날씨가 좋네요", "ko", 160).path
+    out = run("--lang", "ko", path, oog)
+    assert out.returncode == 0, out.stderr
+    rows = lines(out)
+    assert [set(r) for r in rows] == [KEYS, KEYS]
+    assert rows[0]["command"] in ({"action": "undo"}, None)
+    assert rows[1]["command"] is None
+
+
 def test_missing_model_or_engine_exit_2(tmp_path):
     wav = audio.noise_clip(0.5, 100.0, 1)
     out = run("--engine", "vosk", "--lang", "en", wav)

@@ -447,6 +447,12 @@ class PocketsphinxEngine(_Engine):
     #: coverage needed when a verification search heard exactly the command phrase (the
     #: segmenter counts noise around the command as voiced: en-us + noise "undo" covers 69%)
     MIN_COVERAGE_EXACT = 0.6
+    #: per-language coverage every command needs (exact hearing or not): Korean's verification
+    #: search hears through English phones, so an exact hearing is weaker evidence. Chosen on
+    #: the 3 Korean tuning voices + Speech Commands clips that are not in the benchmark (clips
+    #: 4-9 of its words and of 9 others): 0.6/0.8 -> 0.9 took false accepts 11/74 -> 8/74 and
+    #: wrong commands 1 -> 0 with 70/78 still right
+    MIN_COVERAGE_LANG: dict = {"ko": 0.9}
 
     def __init__(self, grammar: Grammar, model_dir: str | None = None,
                  garbage_mass: float = 0.15, min_coverage: float = 0.8,
@@ -619,7 +625,9 @@ class PocketsphinxEngine(_Engine):
         # coverage: the command's words must span the speech; a command found inside a
         # sentence leaves most voiced frames to silence/filler paths
         coverage = min(1.0, self.word_frames / max(getattr(self, "voiced_frames", 0), 1))
-        if coverage < self.MIN_COVERAGE_EXACT:
+        exact_coverage = self.MIN_COVERAGE_LANG.get(self.grammar.lang, self.MIN_COVERAGE_EXACT)
+        min_coverage = max(self.min_coverage, exact_coverage)
+        if coverage < exact_coverage:
             return said, command, 0.0, "command covers too little of the speech"
         support = self._confidence(command, said, heard)
         if support < 1.0 and (support < 0.5 or coverage < self.min_coverage):
@@ -634,7 +642,7 @@ class PocketsphinxEngine(_Engine):
                     margin is not None and margin > 0.0 and \
                     self.grammar.parse(nbest, self.names, self.clips) == command:
                 support = 1.0
-        if coverage < (self.MIN_COVERAGE_EXACT if support >= 1.0 else self.min_coverage):
+        if coverage < (exact_coverage if support >= 1.0 else min_coverage):
             return said, command, 0.0, "command covers too little of the speech"
         if support >= 0.5:
             return said, command, support, ""

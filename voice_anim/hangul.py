@@ -27,8 +27,6 @@ digits make :func:`pronounce` return [] (the caller can try an English dictionar
 """
 from __future__ import annotations
 
-import re
-
 _S_BASE, _S_END = 0xAC00, 0xD7A3
 _N_MEDIAL, _N_FINAL = 21, 28
 
@@ -167,10 +165,6 @@ def pronounce(word: str, variants: int = 2) -> list[str]:
 #: (vowel choice, consonant choice) of each variant: primary, all others, then mixed
 _VARIANTS = [(0, 0), (1, 1), (0, 1), (1, 0)]
 
-
-def romanize_phones(pron: str) -> str:
-    """Compact view of a pronunciation for diagnostics ("K AH R AH" -> "k-ah-r-ah")."""
-    return re.sub(r"\s+", "-", pron.lower())
 
 
 def syllables(initials: str = "ㄱㄴㄷㄹㅁㅂㅅㅇㅈㅊㅋㅌㅍㅎ", medials: str = "ㅏㅓㅗㅜㅡㅣㅐ",

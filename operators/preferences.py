@@ -13,15 +13,16 @@ from bpy.types import AddonPreferences, Operator
 from .. import __package__ as base_package
 
 ENGINES = (
-    ('POCKETSPHINX', "PocketSphinx", "Offline, English only, no download (model ships with the "
-                                     "pocketsphinx package)"),
+    ('POCKETSPHINX', "PocketSphinx", "Offline, no download: English, and Korean read in English "
+                                     "phones (the model ships with the pocketsphinx package)"),
     ('VOSK', "Vosk", "Offline, English and Korean; needs a vosk model folder (Download Speech "
                      "Model fetches the small English one)"),
 )
 
 LANGUAGES = (
     ('EN', "English", "English grammar (grammars/en.json)"),
-    ('KO', "Korean", "Korean grammar (grammars/ko.json); needs the vosk engine and a Korean model"),
+    ('KO', "Korean", "Korean grammar (grammars/ko.json): PocketSphinx reads it in English phones "
+                     "(no download), or Vosk with a Korean model folder"),
 )
 
 MODES = (
@@ -126,8 +127,6 @@ class VOICEANIM_AP_preferences(AddonPreferences):
         col.use_property_split = True
         col.prop(self, "engine")
         col.prop(self, "language")
-        if self.language == 'KO' and self.engine == 'POCKETSPHINX':
-            col.label(text="Korean needs the Vosk engine and a Korean vosk model", icon='ERROR')
         col.prop(self, "model_dir")
         row = col.row(heading="Confidence")
         row.prop(self, "use_engine_threshold", text="Engine Default")

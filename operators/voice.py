@@ -546,8 +546,6 @@ class DependencyCheck:
             if not prefs.model_dir and not _default_vosk_model(lang.lower()):
                 problems.append("No vosk model: press Download Speech Model (English) or set the "
                                 "Model Folder in the add-on preferences")
-        if engine == 'POCKETSPHINX' and lang != 'EN':
-            problems.append("PocketSphinx only knows English: pick the Vosk engine for Korean")
         if input_devices.items is None:
             input_devices.refresh()
         if input_devices.reason:

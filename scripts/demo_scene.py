@@ -165,8 +165,8 @@ def queue_commands(bpy, script, log) -> list[dict]:
         command, source = cmd.command, "text"
         if cmd.wav is not None:
             if recognizer is None:
-                engine = script.engine or ("pocketsphinx" if script.language == "en" else "vosk")
                 model = str(script.model) if script.model else None
+                engine = script.engine or speech.default_engine(script.language, model)
                 recognizer = speech.make_recognizer(engine, script.language, model_dir=model,
                                                     names=names, clips=clips)
             rec = speech.recognize_file(cmd.wav, recognizer=recognizer)

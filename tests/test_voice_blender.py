@@ -253,6 +253,31 @@ def test_korean_wav_through_vosk_reaches_the_queue(blender, addon, wav_dir):
         bpy.ops.voiceanim.stop_listening()
 
 
+def test_korean_wav_through_pocketsphinx_with_no_model(blender, addon, wav_dir):
+    """Korean with no model at all: PocketSphinx reads the Korean grammar in English phones."""
+    bpy = blender
+    scene = bpy.context.scene
+    settings = scene.voice_anim.voice
+    prefs = prefs_of(bpy, addon)
+    prefs.engine = 'POCKETSPHINX'
+    prefs.language = 'KO'
+    voice = mod(addon, "voice")
+    assert not [p for p in voice.dependency_check.check(prefs) if "PocketSphinx" in p]
+    settings.source = 'WAV_FILE'
+    settings.wav_path = str(espeak("멈춰", wav_dir / "ko_stop.wav", voice="ko", speed=150,
+                                   repeat=2))
+    settings.wav_realtime = False
+    assert bpy.ops.voiceanim.start_listening() == {'FINISHED'}
+    try:
+        assert drain_until(voice, lambda: not voice.controller.listening, timeout=90)
+        history = [(h.text, round(h.confidence, 2), h.note) for h in settings.history]
+        queued = queue_items(scene)
+        assert queued, f"no command queued; status {settings.status!r}, history {history}"
+        assert all(item == ({"action": "stop"}, "voice") for item in queued)
+    finally:
+        bpy.ops.voiceanim.stop_listening()
+
+
 def test_start_in_the_background_does_not_block_and_delivers(blender, addon, wav_dir):
     """The UI path: the recognizer is built on a starter thread; the timer picks it up."""
     bpy = blender

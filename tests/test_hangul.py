@@ -29,6 +29,11 @@ def test_primary_pronunciations():
                      "왼쪽": "W EH N JH OW K"}
 
 
+def test_we_vowel_variants():
+    # ㅚ is [we] in Seoul Korean; English EH and EY both approximate its [e]
+    assert hangul.pronounce("왼쪽") == ["W EH N JH OW K", "W EY N CH OW K"]
+
+
 def test_liaison_moves_the_final_over():
     assert hangul.pronounce("걸어")[0] == "K AH R AH"         # 거러, not 걸 어
     assert hangul.pronounce("돌아")[0] == "T OW R AA"

@@ -282,6 +282,26 @@ def test_korean_pocketsphinx_phrases(ko_ps_rec):
     assert len(wrong) <= 3, wrong
 
 
+def test_korean_pocketsphinx_margin_rule(ko_ps_rec):
+    """A 2-word Korean command the verification 1-best does not support is still accepted
+    when its grammar path scores well above the verification path and the verification
+    N-best shares one of its words; without a shared word it stays rejected."""
+    eng = ko_ps_rec.engine
+    eng.voiced_frames, eng.word_frames = 100, 100
+    right = {"action": "turn", "direction": "right"}
+    eng.last = {}
+    eng._second = ("모두 둘 올려", "오른쪽 올려", False)
+    assert eng._decide("오른쪽 돌아", "모두 둘 올려", 12.0)[1:] == (right, 0.5 + eng._confidence(
+        right, "오른쪽 돌아", "모두 둘 올려") / 2, "")
+    eng.last = {}
+    eng._second = ("모두 솔 누구 걸어", "모두 솔 누구 널", False)
+    assert eng._decide("오른쪽 돌아", "모두 솔 누구 걸어", 12.0)[3] == "garbage"
+    eng.last = {}
+    eng._second = ("모두 둘 올려", "오른쪽 올려", False)
+    assert eng._decide("오른쪽 돌아", "모두 둘 올려", 5.0)[3] == "garbage"    # margin too small
+    eng._second = None
+
+
 def test_korean_pocketsphinx_out_of_grammar_rejected(ko_ps_rec):
     hits = []
     for text in audio.KO_OUT_OF_GRAMMAR[:8]:

@@ -18,7 +18,8 @@ keywords joined at run time):
   (ㅅ ㅈ ㅊ ㅌ ㅎ ㄷ -> T, ㅋ ㄲ -> K, ㅍ -> P);
 * ㅎ between voiced sounds is weakened to nothing (천천히 -> 천처니, 전화 -> 저놔);
 * a second variant uses the other choice where ARPAbet has two plausible phones
-  (ㅓ AH/AO, ㄹ R/L, ㅡ UH/IH, lenis voiced/voiceless, ㅎ kept between voiced sounds).
+  (ㅓ AH/AO, ㄹ R/L, ㅡ UH/IH, ㅚ W EH/W EY, lenis voiced/voiceless, ㅎ kept between
+  voiced sounds).
   On the 3 Korean tuning voices of bench/bench_speech.py: one variant 41/78 commands, two
   66/78, the weakened ㅎ 70/78.
 
@@ -39,7 +40,7 @@ FINALS = ["", "ㄱ", "ㄲ", "ㄳ", "ㄴ", "ㄵ", "ㄶ", "ㄷ", "ㄹ", "ㄺ", "�
 VOWELS = {
     "ㅏ": ("AA", "AA"), "ㅐ": ("EH", "EH"), "ㅑ": ("Y AA", "Y AA"), "ㅒ": ("Y EH", "Y EH"),
     "ㅓ": ("AH", "AO"), "ㅔ": ("EH", "EH"), "ㅕ": ("Y AH", "Y AO"), "ㅖ": ("Y EH", "Y EH"),
-    "ㅗ": ("OW", "OW"), "ㅘ": ("W AA", "W AA"), "ㅙ": ("W EH", "W EH"), "ㅚ": ("W EH", "W EH"),
+    "ㅗ": ("OW", "OW"), "ㅘ": ("W AA", "W AA"), "ㅙ": ("W EH", "W EH"), "ㅚ": ("W EH", "W EY"),
     "ㅛ": ("Y OW", "Y OW"), "ㅜ": ("UW", "UW"), "ㅝ": ("W AH", "W AO"), "ㅞ": ("W EH", "W EH"),
     "ㅟ": ("W IY", "W IY"), "ㅠ": ("Y UW", "Y UW"), "ㅡ": ("UH", "IH"), "ㅢ": ("UH IY", "IY"),
     "ㅣ": ("IY", "IY"),

@@ -437,6 +437,14 @@ class PocketsphinxEngine(_Engine):
     #: units per frame) above the verification path: no garbage-word reading fits the speech
     SUPPORT_NEEDED = {1: 0.33, 2: 0.25, 3: 0.2}
     VERIFY_MARGIN = 10.0
+    #: per language (content words, margin) of that rule instead of (3, VERIFY_MARGIN); a
+    #: command shorter than 3 words also needs the verification N-best's first entry to share
+    #: one of its words. Korean 2-word commands: their verification search often hears the
+    #: second word as garbage ("오른쪽 돌아" -> "모두 둘 올려", N-best "오른쪽 올려"). Chosen on
+    #: the 3 Korean tuning voices + out-of-grammar material outside the benchmark (18 other
+    #: sentences x 3 voices, 113 other Speech Commands clips): 67/78 -> 70/78, false accepts
+    #: 14/167 unchanged (without the shared-word test: 70/78 but "오른손 들어" -> turn right)
+    MARGIN_RULE_LANG: dict = {"ko": (2, 10.0)}
     #: second opinions, run only when the first verification search does not support the
     #: grammar's command (chosen on the 3 tuning voices + out-of-grammar material that is not
     #: in the benchmark: other sentences and Speech Commands clips; no false accept more):
@@ -648,8 +656,10 @@ class PocketsphinxEngine(_Engine):
             return said, command, support, ""
         # partial support: long commands are rarely produced by chance, so they need less
         n_content = len([w for w in said.split() if w not in self._STOP])
+        m_words, m_margin = self.MARGIN_RULE_LANG.get(self.grammar.lang, (3, self.VERIFY_MARGIN))
         if support >= self.SUPPORT_NEEDED[min(max(n_content, 1), 3)] or \
-                n_content >= 3 and margin is not None and margin >= self.VERIFY_MARGIN:
+                n_content >= m_words and margin is not None and margin >= m_margin and \
+                (n_content >= 3 or self._nbest_shares_word(said)):
             return said, command, 0.5 + support / 2, ""
         # all three verification hypotheses heard exactly one other whole command ("run" that
         # the grammar search took for "slower"), and its words span the speech as the grammar
@@ -661,6 +671,11 @@ class PocketsphinxEngine(_Engine):
                     for h in self._second_opinions()[:2]):
                 return heard, heard_command, 0.6, ""
         return said, command, support, "garbage"
+
+    def _nbest_shares_word(self, said: str) -> bool:
+        """Whether the verification N-best's first entry has a content word of ``said``."""
+        nbest = {re.sub(r"\(\d+\)$", "", w) for w in self._second_opinions()[1].split()}
+        return any(w in nbest for w in said.split() if w not in self._STOP)
 
     def _verify_coverage(self) -> float:
         """Share of the voiced frames the verification 1-best's command words span."""

@@ -111,19 +111,19 @@ class DemoScript:
 # --- JSON with line numbers ----------------------------------------------------------------
 
 class _Obj(dict):
-    """A JSON object that knows the line it starts on and the line of each key."""
+    """A JSON object that knows the line of each key."""
 
     def __init__(self):
         super().__init__()
-        self.line, self.key_lines = 0, {}
+        self.key_lines = {}
 
 
 class _Arr(list):
-    """A JSON array that knows the line it starts on and the line of each item."""
+    """A JSON array that knows the line of each item."""
 
     def __init__(self):
         super().__init__()
-        self.line, self.item_lines = 0, []
+        self.item_lines = []
 
 
 _WS = re.compile(r"[ \t\n\r]*")
@@ -145,7 +145,6 @@ def _with_lines(text: str):
         ch = text[i]
         if ch == "{":
             obj = _Obj()
-            obj.line = line_of(i)
             i = ws(i + 1)
             if text[i] == "}":
                 return obj, i + 1
@@ -162,7 +161,6 @@ def _with_lines(text: str):
                 i += 1                             # ','
         if ch == "[":
             arr = _Arr()
-            arr.line = line_of(i)
             i = ws(i + 1)
             if text[i] == "]":
                 return arr, i + 1

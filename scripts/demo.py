@@ -52,20 +52,8 @@ def _replace_dir(new: Path, old: Path) -> None:
 
 
 def _summary_lines(summary: dict) -> list[str]:
-    lines = []
-    for r in summary["characters"]:
-        arrived = ", ".join(f"{where} at frame {frame}" for frame, where in r["arrivals"])
-        said = "; ".join(f"{c['frame']}: " + " ".join(str(v) for v in c["command"].values())
-                         for c in r["commands"])
-        sep = r["closest_character"]
-        obst = r["closest_obstacle"]
-        lines.append(f"{r['name']}: path {r['path_length']:.1f} m, arrived "
-                     f"{arrived or 'nowhere'} (now: {r['final_status']})")
-        lines.append(f"    commands: {said or 'none'}")
-        lines.append("    closest: " + (f"{sep:.2f} m from {r['closest_character_name']}"
-                                         if sep is not None else "no other character") + ", "
-                     + (f"{obst:.2f} m from obstacle {r['closest_obstacle_name']}"
-                        if obst is not None else "no obstacles"))
+    from voice_anim.report import describe
+    lines = [line for r in summary["characters"] for line in describe(r)]
     radius = summary["radius"]
     seps = [r["closest_character"] for r in summary["characters"] if r["closest_character"] is not None]
     obst = [r["closest_obstacle"] for r in summary["characters"] if r["closest_obstacle"] is not None]

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from ui_check import draw
-from test_simulate import make_box, make_character, make_target
+from test_simulate import clear_objects, make_box, make_character, make_target
 
 # what a UIList instance carries (UI_UL_list.bitflag_filter_item); none exists without a window
 UL_SELF = SimpleNamespace(bitflag_filter_item=1 << 30)
@@ -71,8 +71,7 @@ def test_action_settings_are_one_group(blender):
 
 def _scene_with_characters(bpy, n=3):
     scene = bpy.context.scene
-    for obj in list(bpy.data.objects):
-        bpy.data.objects.remove(obj)
+    clear_objects(bpy)
     chars = []
     for i in range(n):
         scene.cursor.location = (-3.0 + 3.0 * i, -4.0, 0.0)
@@ -202,8 +201,7 @@ def test_run_report_and_clear_baked_keys(blender, addon):
     bpy = blender
     queue = _mod(addon, "operators.command_queue")
     scene = bpy.context.scene
-    for obj in list(bpy.data.objects):
-        bpy.data.objects.remove(obj)
+    clear_objects(bpy)
     make_target(bpy, "Target", (4.0, 0.0))
     make_box(bpy, "Crate", (0.0, 2.5), (1.0, 1.0))
     a = make_character(bpy, "A", (-4.0, 0.0))
@@ -273,6 +271,8 @@ def test_report_core_box_distance_and_arrivals():
     assert ra.closest_character == pytest.approx(3.0) and ra.closest_character_name == "b"
     assert ra.closest_obstacle == pytest.approx(0.5) and ra.closest_obstacle_name == "late"
     assert rb.arrivals == [] and rb.path_length == 0.0 and rb.final_status == "idle"
-    assert "a: path 9.0 m; arrived: target at frame 6" in ra.line()
+    assert ra.lines()[0] == "a: path 9.0 m, arrived target at frame 6 (now: arrived at target)"
+    assert ra.lines()[1:] == ["    commands: 1: walk",
+                              "    closest: 3.00 m from b, 0.50 m from obstacle late"]
     assert json.loads(json.dumps(ra.to_dict()))["commands"] == [{"frame": 1,
                                                                  "command": {"action": "walk"}}]

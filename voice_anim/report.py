@@ -18,7 +18,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-__all__ = ["ObstacleSpan", "CharacterTrack", "CharacterReport", "run_report", "box_distance"]
+__all__ = ["ObstacleSpan", "CharacterTrack", "CharacterReport", "run_report", "describe",
+           "box_distance"]
 
 
 @dataclass
@@ -66,21 +67,25 @@ class CharacterReport:
         d["commands"] = [{"frame": f, "command": c} for f, c in self.commands]
         return d
 
-    def line(self) -> str:
-        """One human line: the summary the demo prints."""
-        arrived = ", ".join(f"{where} at frame {f}" for f, where in self.arrivals) or "nowhere"
-        said = "; ".join(f"{f}: {_short(c)}" for f, c in self.commands) or "none"
-        sep = "alone" if math.isinf(self.closest_character) else \
-            f"{self.closest_character:.2f} m from {self.closest_character_name}"
-        obst = "no obstacles" if math.isinf(self.closest_obstacle) else \
-            f"{self.closest_obstacle:.2f} m from {self.closest_obstacle_name}"
-        return (f"{self.name}: path {self.path_length:.1f} m; arrived: {arrived}; "
-                f"closest {sep}, {obst}; commands: {said}")
+    def lines(self) -> list[str]:
+        """The summary the demo prints for this character (see :func:`describe`)."""
+        return describe(self.to_dict())
 
 
-def _short(command: dict) -> str:
-    rest = [str(v) for k, v in command.items() if k != "action"]
-    return " ".join([str(command.get("action", "?"))] + rest)
+def describe(report: dict) -> list[str]:
+    """Three human lines for one :meth:`CharacterReport.to_dict` (the JSON the scene stores in
+    ``run_report``): path and arrivals, commands, closest approaches."""
+    arrived = ", ".join(f"{where} at frame {frame}" for frame, where in report["arrivals"])
+    said = "; ".join(f"{c['frame']}: " + " ".join(str(v) for v in c["command"].values())
+                     for c in report["commands"])
+    sep, obst = report["closest_character"], report["closest_obstacle"]
+    return [f"{report['name']}: path {report['path_length']:.1f} m, arrived "
+            f"{arrived or 'nowhere'} (now: {report['final_status']})",
+            f"    commands: {said or 'none'}",
+            "    closest: " + (f"{sep:.2f} m from {report['closest_character_name']}"
+                               if sep is not None else "no other character") + ", "
+            + (f"{obst:.2f} m from obstacle {report['closest_obstacle_name']}"
+               if obst is not None else "no obstacles")]
 
 
 def box_distance(points: np.ndarray, center, size, angle: float) -> np.ndarray:

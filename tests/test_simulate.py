@@ -46,6 +46,12 @@ def make_ramp_ground(bpy, half=8.0):
     return obj
 
 
+def clear_objects(bpy):
+    """An empty scene: every object of the factory startup removed."""
+    for obj in list(bpy.data.objects):
+        bpy.data.objects.remove(obj)
+
+
 def make_collection(bpy, name):
     coll = bpy.data.collections.get(name) or bpy.data.collections.new(name)
     if coll.name not in bpy.context.scene.collection.children:
@@ -106,8 +112,7 @@ def test_bake_three_characters_ramp_obstacles_mid_run(blender, addon):
     sim_mod = _mod(addon, "simulate")
     queue = _mod(addon, "command_queue")
     scene = bpy.context.scene
-    for obj in list(bpy.data.objects):
-        bpy.data.objects.remove(obj)
+    clear_objects(bpy)
     make_ramp_ground(bpy)
     make_target(bpy, "Goal", (6.0, 0.0))
     chars = [make_character(bpy, f"Walker{i}", (-6.0, y)) for i, y in enumerate((-3.0, 0.0, 3.0))]
@@ -202,8 +207,7 @@ def test_bake_lays_stride_matched_clips_without_foot_sliding(blender, addon):
     queue = _mod(addon, "command_queue")
     scene = bpy.context.scene
     fps = scene.render.fps / scene.render.fps_base
-    for obj in list(bpy.data.objects):
-        bpy.data.objects.remove(obj)
+    clear_objects(bpy)
     walk_speed = 1.1       # m/s of the clip's own root motion
     _synthetic_clip(bpy, sim_mod, "walk", walk_speed, fps)
     _synthetic_clip(bpy, sim_mod, "idle", 0.0, fps)
@@ -256,8 +260,7 @@ def test_unreachable_target_reports_status_without_exception(blender, addon):
     bpy = blender
     sim_mod = _mod(addon, "simulate")
     scene = bpy.context.scene
-    for obj in list(bpy.data.objects):
-        bpy.data.objects.remove(obj)
+    clear_objects(bpy)
     nav = scene.voice_anim.nav
     nav.auto_extent = False
     nav.grid_origin, nav.grid_width, nav.grid_height, nav.cell_size = (-5.0, -5.0), 41, 41, 0.25
@@ -299,8 +302,7 @@ def test_cancel_restores_the_scene(blender, addon):
     sim_mod = _mod(addon, "simulate")
     queue = _mod(addon, "command_queue")
     scene = bpy.context.scene
-    for obj in list(bpy.data.objects):
-        bpy.data.objects.remove(obj)
+    clear_objects(bpy)
     make_target(bpy, "T", (3.0, 0.0))
     make_box(bpy, "Crate", (0.0, 2.5), (1.0, 1.0))
     walker = _keyed_walker(bpy, sim_mod)
@@ -343,8 +345,7 @@ def test_bake_keeps_previous_keys_and_undo_of_commands(blender, addon):
     sim_mod = _mod(addon, "simulate")
     queue = _mod(addon, "command_queue")
     scene = bpy.context.scene
-    for obj in list(bpy.data.objects):
-        bpy.data.objects.remove(obj)
+    clear_objects(bpy)
     make_target(bpy, "T", (3.0, 0.0))
     walker = _keyed_walker(bpy, sim_mod)
     previous = walker.animation_data.action
@@ -380,8 +381,7 @@ def test_bake_keeps_previous_keys_and_undo_of_commands(blender, addon):
 
 def test_cli_bake_writes_a_new_file_and_never_the_input(blender, addon, tmp_path):
     bpy = blender
-    for obj in list(bpy.data.objects):
-        bpy.data.objects.remove(obj)
+    clear_objects(bpy)
     make_target(bpy, "T", (3.0, 0.0))
     make_character(bpy, "Cli", (-3.0, 0.0))
     scene = bpy.context.scene
@@ -440,8 +440,7 @@ def test_library_walk_is_stride_matched_no_foot_sliding(blender, addon):
     bpy = blender
     sim_mod = _mod(addon, "simulate")
     scene = bpy.context.scene
-    for obj in list(bpy.data.objects):
-        bpy.data.objects.remove(obj)
+    clear_objects(bpy)
     make_target(bpy, "Far", (8.0, 0.0))
     assert bpy.ops.voiceanim.add_character(name="Stroller") == {'FINISHED'}
     hero = bpy.context.view_layer.objects.active
@@ -483,8 +482,7 @@ def test_obstacle_added_by_command_appears_at_its_frame(blender, addon):
     bpy = blender
     queue = _mod(addon, "command_queue")
     scene = bpy.context.scene
-    for obj in list(bpy.data.objects):
-        bpy.data.objects.remove(obj)
+    clear_objects(bpy)
     make_ramp_ground(bpy)
     make_target(bpy, "Goal", (6.0, 0.0))
     make_character(bpy, "Walker", (-6.0, 0.0))

@@ -302,6 +302,45 @@ def test_korean_pocketsphinx_margin_rule(ko_ps_rec):
     eng._second = None
 
 
+def test_korean_pocketsphinx_tempo_check(ko_ps_rec, en_rec):
+    """The tempo check: the grammar search hears the same command in the utterance played
+    at 0.9x and 1.1x speed, and not another one; English has no tempo check."""
+    grammar = load_grammar("ko")
+    eng = ko_ps_rec.engine
+    pad = speech.dither(np.zeros(int(speech.TAIL_PAD * speech.SAMPLE_RATE), np.int16),
+                        np.random.default_rng(99)).tobytes()
+    try:
+        for text in ("장애물 추가", "멈춰", "캐릭터 둘 선택"):
+            x = speech.read_wav(audio.synth(text, "ko", 160).path)
+            eng._audio = [speech.dither(x, np.random.default_rng(1)).tobytes(), pad]
+            assert eng._tempo_agrees(grammar.parse(text)), text
+            assert not eng._tempo_agrees({"action": "walk"}), text
+        eng._audio = []
+        assert not eng._tempo_agrees({"action": "stop"})          # nothing to decode
+        en = en_rec.engine
+        en._audio = [speech.read_wav(audio.synth("stop", "en-us", 160).path).tobytes(), pad]
+        assert en.tempo_dec is None and not en._tempo_agrees({"action": "stop"})
+    finally:
+        eng._audio, en_rec.engine._audio = [], []
+
+
+def test_korean_pocketsphinx_margin_floor(ko_ps_rec, en_rec, monkeypatch):
+    """Korean commands need the grammar path to score at least as well as the garbage-aware
+    verification path (MIN_MARGIN_LANG); English has no such floor."""
+    jump = {"action": "play", "clip": "jump"}
+    for rec, floor in ((ko_ps_rec, True), (en_rec, False)):
+        eng = rec.engine
+        monkeypatch.setattr(eng, "_decide_command", lambda s, h, m: (s, jump, 1.0, ""))
+        assert eng._decide("점프", "점프", 2.0) == ("점프", jump, 1.0, "")
+        got = eng._decide("점프", "점프", -1.0)
+        assert got == (("점프", jump, 0.0, "the grammar path scores below the garbage path")
+                       if floor else ("점프", jump, 1.0, ""))
+        if floor:
+            assert eng._decide("점프", "점프", None)[2] == 0.0     # no score to compare
+        monkeypatch.setattr(eng, "_decide_command", lambda s, h, m: (s, None, 0.0, "out of grammar"))
+        assert eng._decide("점프", "", -1.0) == ("점프", None, 0.0, "out of grammar")
+
+
 def test_korean_pocketsphinx_out_of_grammar_rejected(ko_ps_rec):
     hits = []
     for text in audio.KO_OUT_OF_GRAMMAR[:8]:

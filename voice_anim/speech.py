@@ -461,6 +461,23 @@ class PocketsphinxEngine(_Engine):
     #: 4-9 of its words and of 9 others): 0.6/0.8 -> 0.9 took false accepts 11/74 -> 8/74 and
     #: wrong commands 1 -> 0 with 70/78 still right
     MIN_COVERAGE_LANG: dict = {"ko": 0.9}
+    #: per language: speed-perturbation factors of the tempo check (() = off). A command
+    #: whose words span the speech but which the verification search does not support is
+    #: still accepted when its grammar path scores above the verification path (margin > 0)
+    #: and the grammar search gives the same command on the audio resampled to each of these
+    #: speeds: speech outside the grammar that was forced onto a command rarely lands on the
+    #: same one at 0.9x and 1.1x. Korean only: its verification search hears through English
+    #: phones and misses true commands the English one supports. Chosen on the 3 Korean
+    #: tuning voices + out-of-grammar material outside the benchmark (54 other sentences,
+    #: 113 other Speech Commands clips), from agreement of 1-4 perturbed decodes (0.9x, 1.1x,
+    #: and 4 / 8 Gaussians at language weight 5 / 10) and margins -inf / 0 / 2: 71/78 ->
+    #: 76/78, false accepts 14/167 -> 15/167
+    TEMPO_CHECK_LANG: dict = {"ko": (0.9, 1.1)}
+    #: per language: margin (see _margin) every accepted command needs; Korean's English
+    #: phones let English words through ("dog" heard as 점프) with the grammar path scoring
+    #: below the verification path. Chosen on the 3 Korean tuning voices + the out-of-grammar
+    #: material outside the benchmark: false accepts 15/167 -> 11/167, 1 of 78 commands lost
+    MIN_MARGIN_LANG: dict = {"ko": 0.0}
 
     def __init__(self, grammar: Grammar, model_dir: str | None = None,
                  garbage_mass: float = 0.15, min_coverage: float = 0.8,
@@ -495,6 +512,7 @@ class PocketsphinxEngine(_Engine):
         self.grammar_dec = None
         self.verify_dec = None
         self.verify2_dec = None
+        self.tempo_dec = None
         self._audio: list[bytes] = []
         self._second: list[str] | None = None
         self.rebuild()
@@ -559,6 +577,12 @@ class PocketsphinxEngine(_Engine):
                                                         fwdflat=False, bestpath=False,
                                                         **{**self.VERIFY_OPTIONS,
                                                            **self.VERIFY2_OPTIONS}))
+        self.tempo_dec = None
+        if self.TEMPO_CHECK_LANG.get(self.grammar.lang):
+            self.tempo_dec = self.ps.Decoder(self._config(dict=str(dict_file), jsgf=None, lm=None,
+                                                          **self.grammar_options))
+            self.tempo_dec.add_jsgf_string("commands", jsgf)
+            self.tempo_dec.activate_search("commands")
 
     # Both searches decode the whole utterance at once (batch CMN, which is what makes
     # short commands accurate): at the pause that may end it (speculatively, see Segmenter),
@@ -622,6 +646,14 @@ class PocketsphinxEngine(_Engine):
             self._audio = []
 
     def _decide(self, said: str, heard: str, margin: float | None):
+        said, command, conf, reason = self._decide_command(said, heard, margin)
+        floor = self.MIN_MARGIN_LANG.get(self.grammar.lang)
+        if command is not None and conf >= 0.5 and floor is not None and \
+                (margin is None or margin < floor):
+            return said, command, 0.0, "the grammar path scores below the garbage path"
+        return said, command, conf, reason
+
+    def _decide_command(self, said: str, heard: str, margin: float | None):
         command = self.grammar.parse(said, self.names, self.clips) if said else None
         if command is None:
             # the grammar search ended inside a longer phrase ("follow ..." for "run"); when the
@@ -670,7 +702,29 @@ class PocketsphinxEngine(_Engine):
                     h and self.grammar.parse(h, self.names, self.clips) == heard_command
                     for h in self._second_opinions()[:2]):
                 return heard, heard_command, 0.6, ""
+        if margin is not None and margin > 0.0 and self._tempo_agrees(command):
+            return said, command, 0.5 + support / 2, ""
         return said, command, support, "garbage"
+
+    def _tempo_agrees(self, command: dict) -> bool:
+        """Whether the grammar search hears ``command`` again in the utterance played at each
+        TEMPO_CHECK_LANG speed (resampled: tempo and pitch change together, as in speed
+        perturbation); False when the language has no tempo check."""
+        factors = self.TEMPO_CHECK_LANG.get(self.grammar.lang, ())
+        if not factors or self.tempo_dec is None or not self._audio:
+            return False
+        x = np.frombuffer(b"".join(self._audio), np.int16).astype(np.float64)
+        dec = self.tempo_dec
+        for f in factors:
+            n = int(len(x) / f)
+            warped = np.interp(np.arange(n) * f, np.arange(len(x)), x).astype(np.int16)
+            dec.start_utt()
+            dec.process_raw(warped.tobytes(), False, True)
+            dec.end_utt()
+            h = dec.hyp()
+            if h is None or self.grammar.parse(h.hypstr, self.names, self.clips) != command:
+                return False
+        return True
 
     def _nbest_shares_word(self, said: str) -> bool:
         """Whether the verification N-best's first entry has a content word of ``said``."""

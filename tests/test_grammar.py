@@ -51,6 +51,7 @@ KO_REQUIRED = {
     "빨리": {"action": "faster"},
     "천천히": {"action": "slower"},
     "취소": {"action": "undo"},
+    "실행 취소": {"action": "undo"},     # Blender's Korean label of Undo
 }
 ACTIONS = {"walk", "run", "stop", "faster", "slower", "undo", "add_obstacle", "remove_obstacle",
            "turn", "go_to", "follow", "select", "play"}

@@ -470,13 +470,13 @@ class PocketsphinxEngine(_Engine):
     #: phones and misses true commands the English one supports. Chosen on the 3 Korean
     #: tuning voices + out-of-grammar material outside the benchmark (54 other sentences,
     #: 113 other Speech Commands clips), from agreement of 1-4 perturbed decodes (0.9x, 1.1x,
-    #: and 4 / 8 Gaussians at language weight 5 / 10) and margins -inf / 0 / 2: 71/78 ->
-    #: 76/78, false accepts 14/167 -> 15/167
+    #: and 4 / 8 Gaussians at language weight 5 / 10; 0.85x-1.15x) and margins -inf / 0 / 2:
+    #: 71/78 -> 75/78, false accepts 14/167 -> 16/167 (before the margin floor below)
     TEMPO_CHECK_LANG: dict = {"ko": (0.9, 1.1)}
     #: per language: margin (see _margin) every accepted command needs; Korean's English
     #: phones let English words through ("dog" heard as 점프) with the grammar path scoring
     #: below the verification path. Chosen on the 3 Korean tuning voices + the out-of-grammar
-    #: material outside the benchmark: false accepts 15/167 -> 11/167, 1 of 78 commands lost
+    #: material outside the benchmark: false accepts 16/167 -> 12/167, 75/78 -> 74/78
     MIN_MARGIN_LANG: dict = {"ko": 0.0}
 
     def __init__(self, grammar: Grammar, model_dir: str | None = None,

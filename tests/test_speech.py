@@ -313,20 +313,39 @@ def test_korean_pocketsphinx_tempo_check(ko_ps_rec, en_rec):
         for text in ("장애물 추가", "멈춰", "캐릭터 둘 선택"):
             x = speech.read_wav(audio.synth(text, "ko", 160).path)
             eng._audio = [speech.dither(x, np.random.default_rng(1)).tobytes(), pad]
+            eng._tempo = None                                        # a new utterance
             assert eng._tempo_agrees(grammar.parse(text)), text
             assert not eng._tempo_agrees({"action": "walk"}), text
-        eng._audio = []
+        eng._audio, eng._tempo = [], None
         assert not eng._tempo_agrees({"action": "stop"})          # nothing to decode
         en = en_rec.engine
         en._audio = [speech.read_wav(audio.synth("stop", "en-us", 160).path).tobytes(), pad]
         assert en.tempo_dec is None and not en._tempo_agrees({"action": "stop"})
     finally:
-        eng._audio, en_rec.engine._audio = [], []
+        eng._audio, eng._tempo, en_rec.engine._audio = [], None, []
+
+
+def test_korean_pocketsphinx_tempo_rescue(ko_ps_rec, monkeypatch):
+    """A Korean command the verification search does not support ("garbage") is accepted
+    when the tempo check agrees and its margin is above TEMPO_MIN_MARGIN."""
+    eng = ko_ps_rec.engine
+    right = {"action": "turn", "direction": "right"}
+    monkeypatch.setattr(eng, "voiced_frames", 100, raising=False)
+    monkeypatch.setattr(eng, "word_frames", 100, raising=False)
+    for agrees, margin, accepted in ((True, 5.0, True), (True, -1.0, True), (False, 5.0, False),
+                                     (True, eng.TEMPO_MIN_MARGIN - 1.0, False), (True, None, False)):
+        eng.last = {}
+        eng._second = ("모두 솔 누구 걸어", "모두 솔 누구 널", False)
+        monkeypatch.setattr(eng, "_tempo_agrees", lambda c, a=agrees: a and c == right)
+        said, command, conf, reason = eng._decide("오른쪽 돌아", "모두 솔 누구 걸어", margin)
+        assert command == right
+        assert (conf >= 0.5 and reason == "") == accepted, (agrees, margin, conf, reason)
+    eng._second = None
 
 
 def test_korean_pocketsphinx_margin_floor(ko_ps_rec, en_rec, monkeypatch):
     """Korean commands need the grammar path to score at least as well as the garbage-aware
-    verification path (MIN_MARGIN_LANG); English has no such floor."""
+    verification path (MIN_MARGIN_LANG) or the tempo check; English has no such floor."""
     jump = {"action": "play", "clip": "jump"}
     for rec, floor in ((ko_ps_rec, True), (en_rec, False)):
         eng = rec.engine
@@ -337,6 +356,10 @@ def test_korean_pocketsphinx_margin_floor(ko_ps_rec, en_rec, monkeypatch):
                        if floor else ("점프", jump, 1.0, ""))
         if floor:
             assert eng._decide("점프", "점프", None)[2] == 0.0     # no score to compare
+            # ... unless the tempo check hears the same command at 0.9x and 1.1x
+            monkeypatch.setattr(eng, "_tempo_agrees", lambda c: c == jump)
+            assert eng._decide("점프", "점프", -1.0) == ("점프", jump, 1.0, "")
+            monkeypatch.undo()
         monkeypatch.setattr(eng, "_decide_command", lambda s, h, m: (s, None, 0.0, "out of grammar"))
         assert eng._decide("점프", "", -1.0) == ("점프", None, 0.0, "out of grammar")
 

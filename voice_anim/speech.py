@@ -463,20 +463,23 @@ class PocketsphinxEngine(_Engine):
     MIN_COVERAGE_LANG: dict = {"ko": 0.9}
     #: per language: speed-perturbation factors of the tempo check (() = off). A command
     #: whose words span the speech but which the verification search does not support is
-    #: still accepted when its grammar path scores above the verification path (margin > 0)
-    #: and the grammar search gives the same command on the audio resampled to each of these
-    #: speeds: speech outside the grammar that was forced onto a command rarely lands on the
-    #: same one at 0.9x and 1.1x. Korean only: its verification search hears through English
-    #: phones and misses true commands the English one supports. Chosen on the 3 Korean
-    #: tuning voices + out-of-grammar material outside the benchmark (54 other sentences,
-    #: 113 other Speech Commands clips), from agreement of 1-4 perturbed decodes (0.9x, 1.1x,
-    #: and 4 / 8 Gaussians at language weight 5 / 10; 0.85x-1.15x) and margins -inf / 0 / 2:
-    #: 71/78 -> 75/78, false accepts 14/167 -> 16/167 (before the margin floor below)
+    #: still accepted when its grammar path scores more than TEMPO_MIN_MARGIN against the
+    #: verification path and the grammar search gives the same command on the audio
+    #: resampled to each of these speeds: speech outside the grammar that was forced onto a
+    #: command rarely lands on the same one at 0.9x and 1.1x. Korean only: its verification
+    #: search hears through English phones and misses true commands the English one supports.
+    #: Chosen on the 3 Korean tuning voices + out-of-grammar material outside the benchmark
+    #: (54 other sentences, 113 other Speech Commands clips), from agreement of 1-4 perturbed
+    #: decodes (0.85x-1.15x; 4 / 8 Gaussians at language weight 5 / 10) and margins
+    #: -inf / -2 / -1 / 0 / 2, with the margin floor below: tuning voices 71/78 -> 76/78,
+    #: false accepts 14/167 -> 13/167 (margin 0: 75/78, 12/167; -inf: 76/78, 14/167)
     TEMPO_CHECK_LANG: dict = {"ko": (0.9, 1.1)}
-    #: per language: margin (see _margin) every accepted command needs; Korean's English
-    #: phones let English words through ("dog" heard as 점프) with the grammar path scoring
-    #: below the verification path. Chosen on the 3 Korean tuning voices + the out-of-grammar
-    #: material outside the benchmark: false accepts 16/167 -> 12/167, 75/78 -> 74/78
+    TEMPO_MIN_MARGIN = -2.0
+    #: per language: margin (see _margin) every accepted command needs unless it passes the
+    #: tempo check; Korean's English phones let English words through ("dog" heard as 점프)
+    #: with the grammar path scoring below the verification path. Chosen with the tempo check
+    #: (same material): false accepts 16/167 -> 12/167 at 75/78 (without the tempo check
+    #: exception: 12/167 at 74/78)
     MIN_MARGIN_LANG: dict = {"ko": 0.0}
 
     def __init__(self, grammar: Grammar, model_dir: str | None = None,
@@ -515,6 +518,7 @@ class PocketsphinxEngine(_Engine):
         self.tempo_dec = None
         self._audio: list[bytes] = []
         self._second: list[str] | None = None
+        self._tempo: list | None = None       # tempo-check commands of this utterance
         self.rebuild()
 
     def _config(self, **kw):
@@ -633,6 +637,7 @@ class PocketsphinxEngine(_Engine):
         self.grammar_dec.end_utt()
         self.verify_dec.end_utt()
         self._second = None
+        self._tempo = None
         h1, h2 = self.grammar_dec.hyp(), self.verify_dec.hyp()
         self.word_frames = sum(sg.end_frame - sg.start_frame + 1 for sg in self.grammar_dec.seg()
                                if re.sub(r"\(\d+\)$", "", sg.word) in self.command_words) if h1 else 0
@@ -649,7 +654,7 @@ class PocketsphinxEngine(_Engine):
         said, command, conf, reason = self._decide_command(said, heard, margin)
         floor = self.MIN_MARGIN_LANG.get(self.grammar.lang)
         if command is not None and conf >= 0.5 and floor is not None and \
-                (margin is None or margin < floor):
+                (margin is None or margin < floor) and not self._tempo_agrees(command):
             return said, command, 0.0, "the grammar path scores below the garbage path"
         return said, command, conf, reason
 
@@ -702,7 +707,7 @@ class PocketsphinxEngine(_Engine):
                     h and self.grammar.parse(h, self.names, self.clips) == heard_command
                     for h in self._second_opinions()[:2]):
                 return heard, heard_command, 0.6, ""
-        if margin is not None and margin > 0.0 and self._tempo_agrees(command):
+        if margin is not None and margin > self.TEMPO_MIN_MARGIN and self._tempo_agrees(command):
             return said, command, 0.5 + support / 2, ""
         return said, command, support, "garbage"
 
@@ -710,21 +715,26 @@ class PocketsphinxEngine(_Engine):
         """Whether the grammar search hears ``command`` again in the utterance played at each
         TEMPO_CHECK_LANG speed (resampled: tempo and pitch change together, as in speed
         perturbation); False when the language has no tempo check."""
+        heard = self._tempo_commands()
+        return bool(heard) and all(c == command for c in heard)
+
+    def _tempo_commands(self) -> list:
+        """The grammar search's command at each TEMPO_CHECK_LANG speed ([] without a tempo
+        check), decoded once per utterance and only when asked for."""
         factors = self.TEMPO_CHECK_LANG.get(self.grammar.lang, ())
         if not factors or self.tempo_dec is None or not self._audio:
-            return False
-        x = np.frombuffer(b"".join(self._audio), np.int16).astype(np.float64)
-        dec = self.tempo_dec
-        for f in factors:
-            n = int(len(x) / f)
-            warped = np.interp(np.arange(n) * f, np.arange(len(x)), x).astype(np.int16)
-            dec.start_utt()
-            dec.process_raw(warped.tobytes(), False, True)
-            dec.end_utt()
-            h = dec.hyp()
-            if h is None or self.grammar.parse(h.hypstr, self.names, self.clips) != command:
-                return False
-        return True
+            return []
+        if self._tempo is None:
+            x = np.frombuffer(b"".join(self._audio), np.int16).astype(np.float64)
+            dec, self._tempo = self.tempo_dec, []
+            for f in factors:
+                warped = np.interp(np.arange(int(len(x) / f)) * f, np.arange(len(x)), x)
+                dec.start_utt()
+                dec.process_raw(warped.astype(np.int16).tobytes(), False, True)
+                dec.end_utt()
+                h = dec.hyp()
+                self._tempo.append(self.grammar.parse(h.hypstr, self.names, self.clips) if h else None)
+        return self._tempo
 
     def _nbest_shares_word(self, said: str) -> bool:
         """Whether the verification N-best's first entry has a content word of ``said``."""

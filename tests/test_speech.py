@@ -364,6 +364,22 @@ def test_korean_pocketsphinx_margin_floor(ko_ps_rec, en_rec, monkeypatch):
         assert eng._decide("점프", "", -1.0) == ("점프", None, 0.0, "out of grammar")
 
 
+def test_korean_pocketsphinx_heard_other_command(ko_ps_rec, en_rec, monkeypatch):
+    """When the verification search overrules the grammar search with another command, a
+    language with a tempo check (Korean) needs the tempo check to hear that command too."""
+    undo = {"action": "undo"}
+    for rec, said, heard in ((ko_ps_rec, "뛰어", "취소"), (en_rec, "run", "undo")):
+        eng = rec.engine
+        monkeypatch.setattr(eng, "_decide_command", lambda s, h, m: (h, undo, 0.6, ""))
+        for agrees in (False, True):
+            monkeypatch.setattr(eng, "_tempo_agrees", lambda c, a=agrees: a and c == undo)
+            got = eng._decide(said, heard, 5.0)
+            if rec is en_rec or agrees:
+                assert got == (heard, undo, 0.6, ""), (said, agrees, got)
+            else:
+                assert got == (heard, undo, 0.0, "the verification search heard another command")
+
+
 def test_korean_pocketsphinx_out_of_grammar_rejected(ko_ps_rec):
     hits = []
     for text in audio.KO_OUT_OF_GRAMMAR[:8]:

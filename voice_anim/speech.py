@@ -651,12 +651,21 @@ class PocketsphinxEngine(_Engine):
             self._audio = []
 
     def _decide(self, said: str, heard: str, margin: float | None):
-        said, command, conf, reason = self._decide_command(said, heard, margin)
+        grammar_command = self.grammar.parse(said, self.names, self.clips) if said else None
+        text, command, conf, reason = self._decide_command(said, heard, margin)
+        if command is None or conf < 0.5:
+            return text, command, conf, reason
         floor = self.MIN_MARGIN_LANG.get(self.grammar.lang)
-        if command is not None and conf >= 0.5 and floor is not None and \
-                (margin is None or margin < floor) and not self._tempo_agrees(command):
-            return said, command, 0.0, "the grammar path scores below the garbage path"
-        return said, command, conf, reason
+        if floor is not None and (margin is None or margin < floor) and not self._tempo_agrees(command):
+            return text, command, 0.0, "the grammar path scores below the garbage path"
+        # with a tempo check, the verification search overruling the grammar search with
+        # another command ("뛰어" -> heard "취소") needs the grammar search to hear that
+        # command at both speeds (Korean: other false accepts 13/167 -> 10/167, tuning voices
+        # unchanged at 76/78)
+        if command != grammar_command and self.TEMPO_CHECK_LANG.get(self.grammar.lang) and \
+                not self._tempo_agrees(command):
+            return text, command, 0.0, "the verification search heard another command"
+        return text, command, conf, reason
 
     def _decide_command(self, said: str, heard: str, margin: float | None):
         command = self.grammar.parse(said, self.names, self.clips) if said else None

@@ -16,6 +16,10 @@ Settings were chosen on three "tuning" voices per language; the table also split
 into those and the other three ("held out"), and (full run) measures voices never used for
 any choice ("unseen": two more espeak-ng English voices and two Korean variants).
 
+Full runs also decode the same files once in a shuffled order ("shuffled order" line):
+pocketsphinx's CMN starts from the previous utterance's estimate, so results depend a little
+on what was heard before.
+
 Latency: a few commands are joined with 1.2 s pauses and played in real time through
 WavFileSource -> Listener; latency = time the Recognition is queued - time the speech ended
 (speech end = last sample of the clean synthesized utterance).
@@ -176,6 +180,9 @@ def evaluate(lang, quick):
             r = fn(p)
             stop_ok += (r.command if isinstance(r, speech.Recognition) else r) == {"action": "stop"}
         n_oog = len(oog) + len(real_non) + len(noise)
+        shuffled = None
+        if not quick and name.startswith("ours") and isinstance(rec, speech.SegmentedRecognizer):
+            shuffled = shuffled_order(fn, grammar, in_grammar, [u.path for u in oog] + real_non + noise)
         rows[name] = dict(acc=ok / len(in_grammar), clean=clean_ok / (len(in_grammar) / 2),
                           noisy=noisy_ok / (len(in_grammar) / 2), n=len(in_grammar),
                           tuning=tune_ok / max(tune_n, 1),
@@ -184,10 +191,29 @@ def evaluate(lang, quick):
                           fa=(fa_sent + fa_real + fa_noise) / n_oog, fa_sent=f"{fa_sent}/{len(oog)}",
                           fa_real=f"{fa_real}/{len(real_non)}", fa_noise=f"{fa_noise}/{len(noise)}",
                           stop=f"{stop_ok}/{len(real_stop)}" if real_stop else "-",
-                          rtf=proc / dur, wall=time.perf_counter() - t0, wrong=wrong)
+                          rtf=proc / dur, wall=time.perf_counter() - t0, wrong=wrong,
+                          shuffled=shuffled)
         if isinstance(rec, speech.SegmentedRecognizer):
             rows[name]["latency"] = latency(rec, voices, phrases, grammar, quick)
     return rows
+
+
+def shuffled_order(fn, grammar, in_grammar, oog_paths, seed=0):
+    """(accuracy, false accepts) of the same files in one shuffled order: pocketsphinx's CMN
+    starts from the previous utterance's estimate, so the main run (voice by voice, as one
+    user's session) and a mixed order can differ by an utterance or two."""
+    import random
+    items = [(u.path, grammar.parse(u.text)) for u in in_grammar] + [(p, None) for p in oog_paths]
+    random.Random(seed).shuffle(items)
+    ok = fa = 0
+    for path, want in items:
+        r = fn(path)
+        got = r.command if isinstance(r, speech.Recognition) else r
+        if want is None:
+            fa += got is not None
+        else:
+            ok += got == want
+    return ok / len(in_grammar), fa / len(oog_paths)
 
 
 def latency(rec, voices, phrases, grammar, quick):
@@ -241,6 +267,10 @@ def main(argv=None):
         print(f"in-grammar utterances: {first['n']} (6 voices x clean/noisy); tuning voices: "
               f"{', '.join(sorted(TUNING_VOICES[lang]))}; unseen voices: "
               f"{', '.join(v for v, _ in UNSEEN_VOICES[lang])}" + (" (skipped: --quick)" if args.quick else ""))
+        for name, r in rows.items():
+            if r.get("shuffled"):
+                acc, fa = r["shuffled"]
+                print(f"same files, one shuffled order ({name}): acc {acc:.1%}, FA {fa:.1%}")
         for name, r in rows.items():
             if "latency" not in r:
                 continue

@@ -15,13 +15,25 @@ def _clip_label(obj) -> str:
     return clip.name if clip is not None else "-"
 
 
+def _character_ranks(scene) -> dict[str, int]:
+    """Object name -> index in command order (character 1 is 0), for the scene's characters."""
+    from ..operators import scene_io
+    return {obj.name: i for i, obj in enumerate(scene_io.characters(scene))}
+
+
+#: scene name -> the ranks filter_items computed for this redraw: draw_item runs once per row
+#: right after it, and listing the characters again in every row made a redraw O(n^2)
+_RANKS: dict[str, dict[str, int]] = {}
+
+
 class VOICEANIM_UL_characters(UIList):
     """The scene's Voice Anim characters, in command order (character 1, 2, ...)"""
 
     def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index=0):
-        from ..operators import scene_io
-        chars = scene_io.characters(context.scene)
-        number = chars.index(item) + 1 if item in chars else 0
+        rank = _RANKS.get(context.scene.name)
+        if rank is None or item.name not in rank:     # drawn without filter_items first
+            rank = _character_ranks(context.scene)
+        number = rank.get(item.name, -1) + 1
         row = layout.row(align=True)
         row.label(text=f"{number}. {item.name}",
                   icon='ARMATURE_DATA' if item.type == 'ARMATURE' else 'EMPTY_AXIS')
@@ -29,10 +41,8 @@ class VOICEANIM_UL_characters(UIList):
         row.label(text=f"{item.voice_anim.nav.speed:.2f} m/s")
 
     def filter_items(self, context, data, propname):
-        from ..operators import scene_io
         objects = getattr(data, propname)
-        chars = scene_io.characters(context.scene)
-        rank = {obj.name: i for i, obj in enumerate(chars)}
+        rank = _RANKS[context.scene.name] = _character_ranks(context.scene)
         flags = [self.bitflag_filter_item if obj.name in rank else 0 for obj in objects]
         # display order = command order; non-characters (filtered out) go last
         by_rank = sorted(range(len(objects)), key=lambda i: rank.get(objects[i].name, len(rank) + i))

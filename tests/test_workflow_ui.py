@@ -106,6 +106,13 @@ def test_characters_list_selects_and_shows_clip_and_speed(blender, addon):
                  nav, "character_index")
     labels = [t for kind, t in log if kind == "label"]
     assert labels == ["1. Hero 1", "walk", "1.25 m/s"]
+    # rows use the ranks filter_items computed; drawn without it, a row still finds its number
+    import sys
+    sys.modules[ul.__module__]._RANKS.clear()
+    log.clear()
+    ul.draw_item(None, bpy.context, CheckingLayout(bpy, log), scene, chars[2], 'NONE',
+                 nav, "character_index")
+    assert [t for kind, t in log if kind == "label"][0] == "3. Hero 3"
 
 
 def test_every_panel_draws_real_properties(blender, addon, mocap):

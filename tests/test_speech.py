@@ -302,11 +302,13 @@ def test_korean_pocketsphinx_margin_rule(ko_ps_rec):
     eng._second = None
 
 
-def test_korean_pocketsphinx_tempo_check(ko_ps_rec, en_rec):
+def test_korean_pocketsphinx_tempo_check(en_rec):
     """The tempo check: the grammar search hears the same command in the utterance played
     at 0.9x and 1.1x speed, and not another one; English has no tempo check."""
     grammar = load_grammar("ko")
-    eng = ko_ps_rec.engine
+    # a fresh recognizer: pocketsphinx's CMN starts from the previous utterance's estimate,
+    # so a shared one would make this test depend on the tests that ran before it
+    eng = speech.make_recognizer("pocketsphinx", "ko").engine
     pad = speech.dither(np.zeros(int(speech.TAIL_PAD * speech.SAMPLE_RATE), np.int16),
                         np.random.default_rng(99)).tobytes()
     try:

@@ -576,11 +576,8 @@ class PocketsphinxEngine(_Engine):
         lm_file.write_text(_arpa(phrases, garbage, self.garbage_mass), encoding="utf-8")
         jsgf = "#JSGF V1.0;\ngrammar commands;\npublic <command> = " + " | ".join(phrases) + ";\n"
         # fresh decoders: changing the dictionary of a live pocketsphinx decoder can crash it,
-        # and building these two takes a fraction of a second
-        self.grammar_dec = self.ps.Decoder(self._config(dict=str(dict_file), jsgf=None, lm=None,
-                                                        **self.grammar_options))
-        self.grammar_dec.add_jsgf_string("commands", jsgf)
-        self.grammar_dec.activate_search("commands")
+        # and building these takes a fraction of a second
+        self.grammar_dec = self._grammar_decoder(dict_file, jsgf)
         self.verify_dec = self.ps.Decoder(self._config(dict=str(dict_file), lm=str(lm_file),
                                                        fwdflat=False, bestpath=False,
                                                        **self.VERIFY_OPTIONS))
@@ -588,12 +585,24 @@ class PocketsphinxEngine(_Engine):
                                                         fwdflat=False, bestpath=False,
                                                         **{**self.VERIFY_OPTIONS,
                                                            **self.VERIFY2_OPTIONS}))
-        self.tempo_dec = None
-        if self.TEMPO_CHECK_LANG.get(self.grammar.lang):
-            self.tempo_dec = self.ps.Decoder(self._config(dict=str(dict_file), jsgf=None, lm=None,
-                                                          **self.grammar_options))
-            self.tempo_dec.add_jsgf_string("commands", jsgf)
-            self.tempo_dec.activate_search("commands")
+        self.tempo_dec = (self._grammar_decoder(dict_file, jsgf)
+                          if self.TEMPO_CHECK_LANG.get(self.grammar.lang) else None)
+
+    def _grammar_decoder(self, dict_file: Path, jsgf: str):
+        """A decoder of the command grammar (the grammar search, and the tempo check's)."""
+        dec = self.ps.Decoder(self._config(dict=str(dict_file), jsgf=None, lm=None,
+                                           **self.grammar_options))
+        dec.add_jsgf_string("commands", jsgf)
+        dec.activate_search("commands")
+        return dec
+
+    @staticmethod
+    def _decode_whole(dec, pcm: bytes):
+        """Hypothesis of ``dec`` on ``pcm`` decoded as one whole utterance (None: nothing)."""
+        dec.start_utt()
+        dec.process_raw(pcm, False, True)
+        dec.end_utt()
+        return dec.hyp()
 
     # Both searches decode the whole utterance at once (which is what makes short commands
     # accurate): at the pause that may end it (speculatively, see Segmenter),
@@ -622,11 +631,7 @@ class PocketsphinxEngine(_Engine):
                     gtop.hypstr, self.names, self.clips) == self.grammar.parse(nbest, self.names, self.clips)
             except Exception:  # noqa: BLE001 - no lattice (empty utterance)
                 pass
-            dec = self.verify2_dec
-            dec.start_utt()
-            dec.process_raw(b"".join(self._audio), False, True)
-            dec.end_utt()
-            h = dec.hyp()
+            h = self._decode_whole(self.verify2_dec, b"".join(self._audio))
             self._second = (h.hypstr if h else "", nbest, agree)
         return self._second
 
@@ -737,18 +742,14 @@ class PocketsphinxEngine(_Engine):
     def _tempo_commands(self) -> list:
         """The grammar search's command at each TEMPO_CHECK_LANG speed ([] without a tempo
         check), decoded once per utterance and only when asked for."""
-        factors = self.TEMPO_CHECK_LANG.get(self.grammar.lang, ())
-        if not factors or self.tempo_dec is None or not self._audio:
+        if self.tempo_dec is None or not self._audio:    # no tempo check, or no utterance
             return []
         if self._tempo is None:
             x = np.frombuffer(b"".join(self._audio), np.int16).astype(np.float64)
-            dec, self._tempo = self.tempo_dec, []
-            for f in factors:
+            self._tempo = []
+            for f in self.TEMPO_CHECK_LANG[self.grammar.lang]:
                 warped = np.interp(np.arange(int(len(x) / f)) * f, np.arange(len(x)), x)
-                dec.start_utt()
-                dec.process_raw(warped.astype(np.int16).tobytes(), False, True)
-                dec.end_utt()
-                h = dec.hyp()
+                h = self._decode_whole(self.tempo_dec, warped.astype(np.int16).tobytes())
                 self._tempo.append(self.grammar.parse(h.hypstr, self.names, self.clips) if h else None)
         return self._tempo
 

@@ -238,12 +238,18 @@ def test_korean_phrases(ko_rec):
     assert len(wrong) <= 3, wrong
 
 
-def test_korean_out_of_grammar_rejected(ko_rec):
+def _korean_out_of_grammar_hits(rec):
+    """(sentence, text) of the first 8 Korean out-of-grammar sentences that gave a command."""
     hits = []
     for text in audio.KO_OUT_OF_GRAMMAR[:8]:
-        r = speech.recognize_file(audio.synth(text, "ko", 160).path, recognizer=ko_rec)
+        r = speech.recognize_file(audio.synth(text, "ko", 160).path, recognizer=rec)
         if r.command is not None:
             hits.append((text, r.text))
+    return hits
+
+
+def test_korean_out_of_grammar_rejected(ko_rec):
+    hits = _korean_out_of_grammar_hits(ko_rec)
     assert len(hits) <= 1, hits
 
 
@@ -383,11 +389,7 @@ def test_korean_pocketsphinx_heard_other_command(ko_ps_rec, en_rec, monkeypatch)
 
 
 def test_korean_pocketsphinx_out_of_grammar_rejected(ko_ps_rec):
-    hits = []
-    for text in audio.KO_OUT_OF_GRAMMAR[:8]:
-        r = speech.recognize_file(audio.synth(text, "ko", 160).path, recognizer=ko_ps_rec)
-        if r.command is not None:
-            hits.append((text, r.text))
+    hits = _korean_out_of_grammar_hits(ko_ps_rec)
     assert len(hits) <= 1, hits
     noise = speech.recognize_file(audio.noise_clip(1.5, 1000.0, 3), recognizer=ko_ps_rec)
     assert noise.command is None

@@ -38,8 +38,9 @@ sys.path.insert(0, os.path.join(ROOT, "tests"))
 from planner_reference import build_graph  # noqa: E402
 from scipy.sparse.csgraph import dijkstra  # noqa: E402
 
-from voice_anim.navigation import ObstacleSpec, SimConfig, Simulation  # noqa: E402
-from voice_anim.planner import DistanceField, Grid, octile  # noqa: E402
+from voice_anim.navigation.simulation import ObstacleSpec, SimConfig, Simulation  # noqa: E402
+from voice_anim.navigation.distance_field import DistanceField
+from voice_anim.navigation.grid import Grid, octile  # noqa: E402
 
 CELL = 0.25  # metres per cell
 

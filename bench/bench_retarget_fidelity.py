@@ -23,13 +23,12 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from voice_anim import bvh, contacts, rotations as rot  # noqa: E402
+from voice_anim.motion import bvh, contacts, rotations as rot  # noqa: E402
 from voice_anim.errors import MappingError  # noqa: E402
-from voice_anim.mapping import resolve_mapping  # noqa: E402
-from voice_anim.metrics import TARGETS, evaluate  # noqa: E402
-from voice_anim.retarget import (RetargetResult, _Solver, result_to_motion, retarget,  # noqa: E402
-                                 source_skeleton)
-from voice_anim.rig import RIG  # noqa: E402
+from voice_anim.motion.mapping import resolve_mapping  # noqa: E402
+from voice_anim.motion.metrics import TARGETS, evaluate  # noqa: E402
+from voice_anim.motion.retarget import RetargetResult, _Solver, result_to_motion, retarget, source_skeleton
+from voice_anim.motion.rig import RIG  # noqa: E402
 
 
 def naive(motion) -> tuple[RetargetResult, object, object]:

@@ -91,7 +91,7 @@ def reset_scene(bpy):
 
 def make_rig(bpy, addon, name="Target", limits=True):
     from importlib import import_module
-    character = import_module(PACKAGE + ".operators.character")
+    character = import_module(PACKAGE + ".operators.motion.character")
     return character.build_character(bpy.context, name, with_body=False, with_limits=limits)
 
 

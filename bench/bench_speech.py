@@ -39,8 +39,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
 import audio  # noqa: E402  (tests/audio.py)
-from voice_anim import speech  # noqa: E402
-from voice_anim.grammar import load_grammar  # noqa: E402
+from voice_anim.voice import speech  # noqa: E402
+from voice_anim.voice.grammar import load_grammar  # noqa: E402
 
 EN_PHRASES = ["walk", "run", "stop", "turn left", "turn right", "turn around", "go to the target",
               "add an obstacle", "remove obstacle", "select character one", "select character two",

@@ -157,7 +157,7 @@ def main(argv=None) -> int:
     import bpy
 
     install(bpy)
-    voice_mod = importlib.import_module(ADDON + ".operators.voice")
+    voice_mod = importlib.import_module(ADDON + ".operators.voice.listening")
     prefs = bpy.context.preferences.addons[ADDON].preferences
     prefs.engine, prefs.language, prefs.mode = 'POCKETSPHINX', 'EN', 'CONTINUOUS'
     voices = VOICES[:1] if args.quick else VOICES

@@ -56,7 +56,7 @@ class InputDevices:
 
         devices, reason = [], ""
         try:
-            from ..voice_anim import speech
+            from ..voice_anim.voice import speech
             devices = list(speech.list_input_devices())
             if not devices:
                 reason = speech.input_devices_error()
@@ -120,7 +120,7 @@ class VOICEANIM_AP_preferences(AddonPreferences):
                                  "zip (hex); the download is rejected when it differs")
 
     def draw(self, context):
-        from ..voice_anim import download
+        from ..voice_anim.voice import download
 
         layout = self.layout
         col = layout.column()
@@ -150,7 +150,7 @@ class VOICEANIM_AP_preferences(AddonPreferences):
         sub.prop(self, "model_url", text="URL")
         sub.prop(self, "model_sha256", text="SHA-256")
         sub.label(text=f"Default: {download.DEFAULT_MODEL_URL}")
-        from .model_download import models_dir
+        from .voice.model_download import models_dir
         folder = models_dir()
         installed = [p.name for p in download.installed_models(folder)]
         box.label(text=f"Models folder: {folder}", icon='FILE_FOLDER')

@@ -9,9 +9,9 @@ from bpy.props import PointerProperty
 from bpy.types import PropertyGroup
 
 from .command_queue import VoiceAnimCommandQueue
-from .props_nav import NavObjectSettings, NavSceneSettings
-from .props_retarget import ClipActionSettings, RigObjectSettings, RetargetSceneSettings
-from .props_voice import VoiceSceneSettings
+from .navigation.props import NavObjectSettings, NavSceneSettings
+from .motion.props import ClipActionSettings, RigObjectSettings, RetargetSceneSettings
+from .voice.props import VoiceSceneSettings
 
 
 class VoiceAnimSceneSettings(PropertyGroup):

@@ -10,14 +10,14 @@ def _clip_label(obj) -> str:
     nav = obj.voice_anim.nav
     if nav.clip:
         return nav.clip
-    from ..operators.retarget import active_clip
+    from ..operators.motion.retarget import active_clip
     clip = active_clip(obj) if obj.type == 'ARMATURE' else None
     return clip.name if clip is not None else "-"
 
 
 def _character_ranks(scene) -> dict[str, int]:
     """Object name -> index in command order (character 1 is 0), for the scene's characters."""
-    from ..operators import scene_io
+    from ..operators.navigation import scene_io
     return {obj.name: i for i, obj in enumerate(scene_io.characters(scene))}
 
 
@@ -58,7 +58,7 @@ class VOICEANIM_PT_characters(VoiceAnimPanel, Panel):
     bl_order = 1
 
     def draw(self, context):
-        from ..operators import scene_io
+        from ..operators.navigation import scene_io
 
         layout = self.layout
         scene = context.scene

@@ -18,8 +18,8 @@ class VOICEANIM_PT_main(VoiceAnimPanel, bpy.types.Panel):
     bl_label = "Voice Anim"
 
     def draw(self, context):
-        from ..operators import scene_io
-        from ..operators.voice import controller
+        from ..operators.navigation import scene_io
+        from ..operators.voice.listening import controller
 
         scene = context.scene
         chars = len(scene_io.characters(scene))

@@ -1,7 +1,7 @@
 """The "Voice" sub-panel: listening state, input level, last text, history, typed commands.
 
 It only reads state: the main-thread timer in ``operators/voice.py`` writes
-``Scene.voice_anim.voice``, and the dependency check is cached (``operators.voice.dependency_check``):
+``Scene.voice_anim.voice``, and the dependency check is cached (``operators.voice.listening.dependency_check``):
 drawing never imports vosk, and imports sounddevice at most once, to list the input devices.
 The Talk button toggles (Blender buttons cannot report being held); holding the push-to-talk
 key works through the modal key listener that Start Listening runs in Push to Talk mode.
@@ -42,9 +42,9 @@ class VOICEANIM_PT_voice(VoiceAnimPanel, Panel):
     bl_order = 4
 
     def draw(self, context):
-        from ..operators.model_download import downloads
+        from ..operators.voice.model_download import downloads
         from ..operators.preferences import get_preferences
-        from ..operators.voice import controller, dependency_check
+        from ..operators.voice.listening import controller, dependency_check
 
         layout = self.layout
         prefs = get_preferences(context)

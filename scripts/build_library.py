@@ -19,11 +19,11 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from voice_anim import bvh, contacts, rotations as rot  # noqa: E402
-from voice_anim.retarget import RetargetOptions, result_to_motion, retarget  # noqa: E402
-from voice_anim.rig import RIG  # noqa: E402
+from voice_anim.motion import bvh, contacts, rotations as rot  # noqa: E402
+from voice_anim.motion.retarget import RetargetOptions, result_to_motion, retarget  # noqa: E402
+from voice_anim.motion.rig import RIG  # noqa: E402
 
-OUT = os.path.join(os.path.dirname(__file__), "..", "voice_anim", "library")
+OUT = os.path.join(os.path.dirname(__file__), "..", "voice_anim", "motion", "library")
 FPS = 30.0
 CREDIT = "CMU Graphics Lab Motion Capture Database, mocap.cs.cmu.edu"
 

@@ -52,7 +52,7 @@ def _replace_dir(new: Path, old: Path) -> None:
 
 
 def _summary_lines(summary: dict) -> list[str]:
-    from voice_anim.report import describe
+    from voice_anim.navigation.report import describe
     lines = [line for r in summary["characters"] for line in describe(r)]
     radius = summary["radius"]
     seps = [r["closest_character"] for r in summary["characters"] if r["closest_character"] is not None]
@@ -83,9 +83,9 @@ def main(argv=None) -> int:
                         help="preview frames to render (0: no renders)")
     args = parser.parse_args(argv)
 
-    from voice_anim import library
+    from voice_anim.motion import library
     from voice_anim.errors import VoiceAnimError
-    from voice_anim.script import load_script
+    from voice_anim.scenario import load_script
 
     t0 = time.perf_counter()
     try:

@@ -2,7 +2,7 @@
 
 Everything goes through the installed extension (``bl_ext.user_default.voice_anim``): its
 operators for the Blender side, and its bundled core for scripts, retargeting and speech. The
-script (``demo/script.json`` by default; :mod:`voice_anim.script` documents the format) has been
+script (``demo/script.json`` by default; :mod:`voice_anim.scenario` documents the format) has been
 checked before Blender starts.
 """
 from __future__ import annotations
@@ -65,7 +65,7 @@ def _material(bpy, name, color):
 
 
 def make_box(bpy, box):
-    scene_io = _mod("operators.scene_io")
+    scene_io = _mod("operators.navigation.scene_io")
     mesh = bpy.data.meshes.new(box.name)
     hx, hy, h = box.size[0] / 2, box.size[1] / 2, box.height
     verts = [(-hx, -hy, 0), (hx, -hy, 0), (hx, hy, 0), (-hx, hy, 0),
@@ -153,8 +153,8 @@ def build_scene(bpy, script, log) -> list:
 def queue_commands(bpy, script, log) -> list[dict]:
     """Recognize the script's recordings with the offline engine and queue every command at its
     frame; a recording the recognizer rejects is typed instead when the script gives its text."""
-    speech = _mod("voice_anim.speech")
-    library = _mod("voice_anim.library")
+    speech = _mod("voice_anim.voice.speech")
+    library = _mod("voice_anim.motion.library")
     queue = _mod("operators.command_queue")
     scene = bpy.context.scene
     names, clips = script.names(), library.keywords()
@@ -193,7 +193,7 @@ def queue_commands(bpy, script, log) -> list[dict]:
 # --- pictures --------------------------------------------------------------------------------
 
 def baked_paths(bpy, characters):
-    simulate = _mod("operators.simulate")
+    simulate = _mod("operators.navigation.simulate")
     return {obj.name: simulate.read_fcurves(obj, "location", 3) for obj in characters}
 
 
@@ -218,7 +218,7 @@ def plot_top_view(bpy, script, paths, path: Path, px=600):
     for s in np.arange(-extent, extent + 1e-6, step):
         draw.line([to_px(s, -extent), to_px(s, extent)], fill=(185, 190, 180))
         draw.line([to_px(-extent, s), to_px(extent, s)], fill=(185, 190, 180))
-    scene_io = _mod("operators.scene_io")
+    scene_io = _mod("operators.navigation.scene_io")
     scene = bpy.context.scene
     for obj in scene_io.obstacle_objects(scene):
         fp = scene_io.obstacle_footprint(obj)
@@ -333,8 +333,8 @@ def contact_sheet(shots: list[Path], frames: list[int], heard: list[dict], path:
 def retarget_sample(out: Path, log) -> list[dict]:
     """Retarget two real CMU files with the bundled core, as the batch CLI does (skipped when
     ../shared/mocap is not there: the shipped clips come from the same files)."""
-    bvh = _mod("voice_anim.bvh")
-    retarget = _mod("voice_anim.retarget")
+    bvh = _mod("voice_anim.motion.bvh")
+    retarget = _mod("voice_anim.motion.retarget")
     done = []
     for name in ("cmu/07_01.bvh", "cmu/09_01.bvh"):
         src = MOCAP / name

@@ -14,7 +14,8 @@ from PIL import Image, ImageDraw
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from voice_anim.planner import DistanceField, Grid  # noqa: E402
+from voice_anim.navigation.distance_field import DistanceField
+from voice_anim.navigation.grid import Grid  # noqa: E402
 
 
 def _panel(field: DistanceField, grid: Grid, path, title: str, changed=None, scale=5) -> Image.Image:

@@ -1,6 +1,6 @@
 """Reference shortest paths with scipy (test and benchmark helper, never shipped).
 
-Builds the same graph as voice_anim.planner (octile costs scaled by the mean extra cost of the
+Builds the same graph as voice_anim.navigation.distance_field (octile costs scaled by the mean extra cost of the
 two end cells, no corner cutting, height step / slope limits) as a scipy CSR matrix and runs
 ``scipy.sparse.csgraph.dijkstra`` from all goals at once.
 """

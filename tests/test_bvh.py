@@ -4,7 +4,7 @@ import sys
 import numpy as np
 import pytest
 
-from voice_anim import bvh, rotations as rot
+from voice_anim.motion import bvh, rotations as rot
 from voice_anim.errors import BVHError
 
 MOCAP = "/work/shared/mocap"
@@ -37,8 +37,8 @@ def test_core_imports_without_bpy():
     import importlib
     import subprocess
     code = ("import sys; sys.modules['bpy'] = None\n"
-            "import voice_anim.bvh, voice_anim.retarget, voice_anim.mapping, voice_anim.metrics, "
-            "voice_anim.cli_retarget, voice_anim.ik, voice_anim.contacts")
+            "import voice_anim.motion.bvh, voice_anim.motion.retarget, voice_anim.motion.mapping, voice_anim.motion.metrics, "
+            "voice_anim.cli.retarget, voice_anim.motion.ik, voice_anim.motion.contacts")
     subprocess.run([sys.executable, "-c", code], check=True, cwd="/work/main")
 
 

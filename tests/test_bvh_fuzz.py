@@ -4,7 +4,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 import os
 
-from voice_anim import bvh
+from voice_anim.motion import bvh
 from voice_anim.errors import BVHError
 
 # VOICE_ANIM_FUZZ_EXAMPLES=5000 for a long run; the default keeps the test file fast

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from voice_anim.rig import RIG
+from voice_anim.motion.rig import RIG
 
 C = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # Y-up -> Z-up
 
@@ -108,7 +108,7 @@ def test_operator_undo_flag_and_cursor_location(blender):
 
 def test_build_character_without_body_or_limits(blender, addon):
     bpy = blender
-    character = importlib.import_module(addon + ".operators.character")
+    character = importlib.import_module(addon + ".operators.motion.character")
     obj = character.build_character(bpy.context, "Bare", with_body=False, with_limits=False)
     assert obj.voice_anim.rig.body is None
     assert all(len(pb.constraints) == 0 for pb in obj.pose.bones)

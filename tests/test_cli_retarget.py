@@ -7,9 +7,9 @@ import sys
 
 import pytest
 
-from voice_anim import bvh
-from voice_anim.cli_retarget import main, plan_outputs
-from voice_anim.rig import JOINT_NAMES
+from voice_anim.motion import bvh
+from voice_anim.cli.retarget import main, plan_outputs
+from voice_anim.motion.rig import JOINT_NAMES
 
 MOCAP = "/work/shared/mocap"
 
@@ -63,7 +63,7 @@ def test_bad_inputs():
 
 def test_fbx_without_bpy_is_a_clear_error(tmp_path):
     code = ("import sys; sys.modules['bpy'] = None\n"
-            "from voice_anim.cli_retarget import main\n"
+            "from voice_anim.cli.retarget import main\n"
             f"sys.exit(main(['--quiet', '--format', 'fbx', '--out', {str(tmp_path)!r}, "
             f"'{MOCAP}/cmu/09_01.bvh']))")
     r = subprocess.run([sys.executable, "-c", code], cwd="/work/main", capture_output=True, text=True,

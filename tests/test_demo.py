@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from voice_anim import library
-from voice_anim.script import ScriptError, load_script, parse_script
+from voice_anim.motion import library
+from voice_anim.scenario import ScriptError, load_script, parse_script
 
 ROOT = Path(__file__).resolve().parent.parent
 DEMO = ROOT / "demo" / "script.json"
@@ -230,7 +230,7 @@ print("JSON" + json.dumps(out))
 
 def _footprint_distance(points, co):
     """Distance from 2D points to a box obstacle, from its world vertices (rotated boxes)."""
-    from voice_anim.report import box_distance
+    from voice_anim.navigation.report import box_distance
     co = np.asarray(co)[:, :2]
     edge = co[1] - co[0]
     angle = math.atan2(edge[1], edge[0])

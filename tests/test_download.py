@@ -19,8 +19,8 @@ from pathlib import Path
 
 import pytest
 
-from voice_anim import download
-from voice_anim.download import DownloadCancelled, DownloadError, Progress
+from voice_anim.voice import download
+from voice_anim.voice.download import DownloadCancelled, DownloadError, Progress
 
 MODEL = "vosk-model-test-0.1"
 
@@ -117,7 +117,7 @@ def listing(folder: Path) -> list[str]:
 
 def test_core_imports_without_bpy():
     import subprocess
-    code = ("import sys; sys.modules['bpy'] = None; import voice_anim.download as d; "
+    code = ("import sys; sys.modules['bpy'] = None; import voice_anim.voice.download as d; "
             "assert 'bpy' not in [m for m in sys.modules if sys.modules[m] is not None]")
     root = Path(__file__).resolve().parent.parent
     subprocess.run([sys.executable, "-c", code], check=True, cwd=root)

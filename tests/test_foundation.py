@@ -17,13 +17,14 @@ BLENDER_PACKAGES = ("operators", "panels")
 
 
 def _core_modules() -> list[str]:
-    return sorted(f"voice_anim.{m.name}" for m in pkgutil.iter_modules([str(CORE)]))
+    return sorted(m.name for m in pkgutil.walk_packages([str(CORE)], "voice_anim.")
+                  if not m.name.endswith("__main__"))
 
 
 def test_core_imports_without_bpy():
     """Every module of voice_anim/ imports with bpy (and mathutils) made unimportable."""
     modules = _core_modules()
-    assert "voice_anim.rig" in modules
+    assert "voice_anim.motion.rig" in modules
     code = (
         "import sys, importlib\n"
         "sys.modules['bpy'] = None\nsys.modules['mathutils'] = None\nsys.modules['bmesh'] = None\n"

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from voice_anim.errors import SpeechError
-from voice_anim.grammar import (GRAMMARS_DIR, available_languages, load_grammar, spoken_form)
+from voice_anim.voice.grammar import GRAMMARS_DIR, available_languages, load_grammar, spoken_form
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -163,7 +163,7 @@ def test_errors_name_the_file(tmp_path):
 
 def test_core_imports_without_bpy():
     code = ("import sys; sys.modules['bpy'] = None\n"
-            "import voice_anim.grammar, voice_anim.speech, voice_anim.cli_recognize\n"
+            "import voice_anim.voice.grammar, voice_anim.voice.speech, voice_anim.cli.recognize\n"
             "print('ok')")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr

@@ -4,8 +4,8 @@ from __future__ import annotations
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from voice_anim import hangul
-from voice_anim.grammar import load_grammar
+from voice_anim.voice import hangul
+from voice_anim.voice.grammar import load_grammar
 
 #: the en-us acoustic model's phone set (pocketsphinx wheel)
 ARPABET = set("AA AE AH AO AW AY B CH D DH EH ER EY F G HH IH IY JH K L M N NG OW OY P R S SH "

@@ -4,9 +4,9 @@ import glob
 import numpy as np
 import pytest
 
-from voice_anim import bvh, mapping
+from voice_anim.motion import bvh, mapping
 from voice_anim.errors import MappingError
-from voice_anim.rig import JOINT_NAMES
+from voice_anim.motion.rig import JOINT_NAMES
 
 MOCAP = "/work/shared/mocap"
 CMU_EXPECTED = {"Hip": "Hips", "Trunk_comp": "Spine", "Neck": "Neck1", "Head_comp": "Head",

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from voice_anim.errors import PlannerError
-from voice_anim.navigation import ObstacleSpec, SimConfig, Simulation
-from voice_anim.planner import Grid
+from voice_anim.navigation.simulation import ObstacleSpec, SimConfig, Simulation
+from voice_anim.navigation.grid import Grid
 
 DT = 1.0 / 24.0
 

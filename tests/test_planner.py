@@ -14,7 +14,8 @@ sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from planner_reference import reference_distances  # noqa: E402
 
 from voice_anim.errors import PlannerError  # noqa: E402
-from voice_anim.planner import DistanceField, Grid, octile  # noqa: E402
+from voice_anim.navigation.distance_field import DistanceField
+from voice_anim.navigation.grid import Grid, octile  # noqa: E402
 
 SQ2 = math.sqrt(2.0)
 

@@ -12,7 +12,8 @@ from hypothesis import strategies as st
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from planner_reference import reference_distances  # noqa: E402
 
-from voice_anim.planner import DistanceField, Grid  # noqa: E402
+from voice_anim.navigation.distance_field import DistanceField
+from voice_anim.navigation.grid import Grid  # noqa: E402
 
 SETTINGS = settings(max_examples=60, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])

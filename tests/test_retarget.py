@@ -4,8 +4,8 @@ import os
 import numpy as np
 import pytest
 
-from voice_anim import bvh, retarget as rt, rotations as rot
-from voice_anim.rig import JOINT_NAMES, RIG
+from voice_anim.motion import bvh, retarget as rt, rotations as rot
+from voice_anim.motion.rig import JOINT_NAMES, RIG
 
 MOCAP = "/work/shared/mocap"
 
@@ -116,7 +116,7 @@ def test_no_per_frame_loop_scaling():
 
 
 def test_ccd_two_bone_reaches_and_respects_the_hinge():
-    from voice_anim import ik
+    from voice_anim.motion import ik
     rng = np.random.default_rng(3)
     n = 200
     root = np.zeros((n, 3))
@@ -132,7 +132,7 @@ def test_ccd_two_bone_reaches_and_respects_the_hinge():
 
 
 def test_contact_runs_and_smoothstep_weights():
-    from voice_anim import contacts
+    from voice_anim.motion import contacts
     mask = np.zeros(40, bool)
     mask[10:20] = True
     assert contacts.contact_runs(mask) == [(10, 20)]
@@ -143,7 +143,7 @@ def test_contact_runs_and_smoothstep_weights():
 
 
 def test_contacts_found_on_a_walk_and_not_in_flight():
-    from voice_anim import contacts
+    from voice_anim.motion import contacts
     F = 240
     t = np.arange(F) / 120.0
     foot = np.zeros((F, 1, 3))
@@ -161,7 +161,7 @@ def test_arm_ik_option_pulls_wrists_towards_the_source():
 
 
 def test_builtin_library_clips_are_rig_bvhs():
-    from voice_anim import library
+    from voice_anim.motion import library
     idx = library.load_index()
     assert "mocap.cs.cmu.edu" in idx["credit"]
     total = sum(os.path.getsize(os.path.join(library.LIBRARY_DIR, f)) for f in os.listdir(library.LIBRARY_DIR)
@@ -315,7 +315,7 @@ def test_rig_fk_equals_joint_by_joint(walk):
 
 def test_component_ccd_equals_array_ccd(walk):
     """ccd_two_bone with the component clamp == with the array clamp (old interface)."""
-    from voice_anim import ik
+    from voice_anim.motion import ik
     _, r = walk
     solver = rt._Solver(RIG)
     kt, ks, kf = (RIG.index(n) for n in ("Left_Thigh", "Left_Shin", "Left_Foot"))

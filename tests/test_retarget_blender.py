@@ -16,8 +16,8 @@ import shutil
 import numpy as np
 import pytest
 
-from voice_anim import bvh, retarget
-from voice_anim.rig import RIG
+from voice_anim.motion import bvh, retarget
+from voice_anim.motion.rig import RIG
 
 from ui_check import CheckingLayout
 
@@ -242,7 +242,7 @@ def test_ui_classes_registered(blender):
 @pytest.mark.parametrize("mode, on_nla", [('XYZ', False), ('QUATERNION', True)])
 def test_retarget_armature_reads_hand_keys_without_frame_stepping(blender, addon, mode, on_nla):
     bpy = blender
-    ops_retarget = importlib.import_module(addon + ".operators.retarget")
+    ops_retarget = importlib.import_module(addon + ".operators.motion.retarget")
     keys = importlib.import_module(addon + ".operators.keys")
     # a hand-made two-bone armature keyed sparsely with Bezier keys, root moving too
     arm = bpy.data.armatures.new("Hand")
@@ -293,7 +293,7 @@ def test_retarget_armature_reads_hand_keys_without_frame_stepping(blender, addon
 
 
 def _end(motion, world, f):
-    from voice_anim import rotations as rot
+    from voice_anim.motion import rotations as rot
     q = motion.world_rotations()[f, 1]
     return rot.qrot(q, motion.joints[1].end_site)
 
@@ -357,7 +357,7 @@ def test_export_clip_bvh_and_fbx(blender, mocap, tmp_path):
 
 def test_batch_export_results_blend_and_fbx(blender, addon, mocap, tmp_path):
     bpy = blender
-    batch = importlib.import_module(addon + ".operators.batch")
+    batch = importlib.import_module(addon + ".operators.motion.batch")
     res = retarget.retarget(bvh.read_bvh(mocap / RUN))
     before = (len(bpy.data.objects), len(bpy.data.actions), len(bpy.data.scenes))
     fps_before = bpy.context.scene.render.fps

@@ -411,7 +411,7 @@ def test_cli_bake_writes_a_new_file_and_never_the_input(blender, addon, tmp_path
     bpy.ops.wm.open_mainfile(filepath=str(out))
     obj = bpy.data.objects["Cli"]
     assert obj.animation_data.action.get("voice_anim_navigation")
-    frames, loc = importlib.import_module(f"{addon}.operators.simulate").read_fcurves(
+    frames, loc = importlib.import_module(f"{addon}.operators.navigation.simulate").read_fcurves(
         obj, "location", 3)
     assert len(frames) == 40 and loc[-1, 0] > loc[0, 0] + 1.0
 

@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 
 import audio
-from voice_anim import speech
+from voice_anim.voice import speech
 from voice_anim.errors import DependencyMissing, SpeechError
-from voice_anim.grammar import load_grammar
+from voice_anim.voice.grammar import load_grammar
 
 pytestmark = pytest.mark.skipif(not audio.have_espeak(), reason="espeak-ng is not installed")
 
@@ -425,7 +425,7 @@ def test_make_recognizer_errors(tmp_path):
     grammars.mkdir()
     (grammars / "ja.json").write_text('{"lang": "ja", "commands": [{"command": {"action": '
                                       '"walk"}, "phrases": ["aruite"]}]}', encoding="utf-8")
-    from voice_anim.grammar import load_grammar as _load
+    from voice_anim.voice.grammar import load_grammar as _load
     with pytest.raises(SpeechError, match="pocketsphinx only ships an English model"):
         speech.make_recognizer("pocketsphinx", "ja", grammar=_load("ja", grammars))
     with pytest.raises(SpeechError, match="no vosk model folder for language 'en'"):

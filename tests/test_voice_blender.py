@@ -624,7 +624,7 @@ scene = bpy.context.scene
 assert bpy.ops.voiceanim.send_text_command(text="walk") == {{'FINISHED'}}
 assert scene.voice_anim.commands.items[0].payload == '{{"action": "walk"}}'
 if BLOCK:
-    voice = sys.modules[{addon!r} + ".operators.voice"]
+    voice = sys.modules[{addon!r} + ".operators.voice.listening"]
     prefs = bpy.context.preferences.addons[{addon!r}].preferences
     print("PROBLEMS", voice.dependency_check.check(prefs))
     try:

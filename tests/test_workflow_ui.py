@@ -157,26 +157,26 @@ def test_clip_keywords_edit_and_drive_play_and_grammar(blender, addon, mocap, tm
     numbered.voice_anim.keyword = "  Cheer  Up "
     assert numbered.voice_anim.keyword == "cheer_up"      # normalised as the grammar speaks it
 
-    panel_mod = _mod(addon, "panels.retarget")
+    panel_mod = _mod(addon, "panels.motion_library")
     ul = bpy.types.VOICEANIM_UL_clips
     flags, _ = ul.filter_items(UL_SELF, bpy.context, bpy.data, "actions")
     listed = {bpy.data.actions[i].name for i in range(len(flags)) if flags[i]}
     assert {"Happy Dance", "09_01"} <= listed
     assert all(panel_mod.is_clip(bpy.data.actions[n]) for n in listed)
 
-    voice = _mod(addon, "operators.voice")
+    voice = _mod(addon, "operators.voice.listening")
     names, clips = voice.runtime_vocabulary(scene)
     assert "cheer_up" in clips and "happy_dance" in clips and "walk" in clips
     assert "09_01" not in clips
 
-    simulate = _mod(addon, "operators.simulate")
+    simulate = _mod(addon, "operators.navigation.simulate")
     assert simulate._find_clip_source("cheer_up") == numbered
 
 
 def test_load_library_adds_every_builtin_clip_with_its_keyword(blender, addon):
     bpy = blender
     scene, chars = _scene_with_characters(bpy, 1)
-    library = _mod(addon, "voice_anim.library")
+    library = _mod(addon, "voice_anim.motion.library")
     assert bpy.ops.voiceanim.load_library() == {'FINISHED'}
     words = {a.voice_anim.keyword for a in bpy.data.actions if a.get("voice_anim_library")}
     assert words == set(library.keywords())
@@ -189,7 +189,7 @@ def test_load_library_adds_every_builtin_clip_with_its_keyword(blender, addon):
 def test_add_target_and_obstacle_use_the_scene_collections(blender, addon):
     bpy = blender
     scene = bpy.context.scene
-    scene_io = _mod(addon, "operators.scene_io")
+    scene_io = _mod(addon, "operators.navigation.scene_io")
     mine = bpy.data.collections.new("My Blockers")
     scene.collection.children.link(mine)
     scene.voice_anim.nav.obstacles_collection = mine
@@ -249,7 +249,7 @@ def test_run_report_and_clear_baked_keys(blender, addon):
 
 
 def test_report_core_box_distance_and_arrivals():
-    from voice_anim.report import CharacterTrack, ObstacleSpan, box_distance, run_report
+    from voice_anim.navigation.report import CharacterTrack, ObstacleSpan, box_distance, run_report
     rng = np.random.default_rng(3)
     pts = rng.uniform(-3, 3, size=(400, 2))
     center, size, angle = (0.5, -0.2), (2.0, 1.0), 0.6

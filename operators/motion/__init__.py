@@ -1,0 +1,1 @@
+"""Blender side of motion: add characters, import and retarget clips, batch export."""

@@ -1,0 +1,1 @@
+"""Blender side of voice: listening, typed commands and the speech-model download."""

@@ -1,0 +1,264 @@
+"""``python -m voice_anim retarget``: batch-retarget BVH files onto the Voice Anim rig.
+
+    python -m voice_anim retarget [--out DIR] [--format bvh|blend|fbx]
+        [--mapping auto|NAME|FILE.json] [--jobs N] [--report FILE.json] [--fps F] [--force]
+        FILES_OR_FOLDERS...
+
+* ``bvh`` (default) needs no bpy. Each input becomes ``DIR/<stem>.bvh`` (16 joints, exact rig
+  names, Y-up, metres, the source frame time unless ``--fps``). When stems repeat, the outputs
+  mirror the input folders under ``DIR`` so two inputs never write the same file. An existing
+  output is kept unless ``--force``.
+* ``blend`` / ``fbx`` hand the results to ``operators/batch.py: export_results(results,
+  out_paths, fmt)``, which needs Blender's ``bpy``: either the pip ``bpy`` module, or run inside
+  Blender: ``blender -b --python-exit-code 1 --python-expr "import sys, voice_anim.__main__ as m;
+  sys.exit(m.main(['retarget', '--format', 'fbx', ...]))"`` (with the repo on ``PYTHONPATH``).
+* A failing file does not stop the batch; it is reported with its reason and the exit code is 1
+  at the end (2 for bad arguments).
+* ``--report FILE.json``: per file the frames, seconds, mapping, metrics and warnings.
+* A plain-text progress bar goes to stderr for batches of more than one file.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+from .addon import addon_module
+
+__all__ = ["main", "collect_inputs", "plan_outputs", "retarget_file"]
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m voice_anim retarget",
+                                description="Retarget BVH files onto the 16-joint Voice Anim rig.")
+    p.add_argument("inputs", nargs="+", metavar="FILES_OR_FOLDERS",
+                   help="BVH files, or folders searched recursively for *.bvh")
+    p.add_argument("--out", default="retargeted", metavar="DIR", help="output folder (default: %(default)s)")
+    p.add_argument("--format", default="bvh", choices=("bvh", "blend", "fbx"), help="output format")
+    p.add_argument("--mapping", default="auto", metavar="auto|NAME|FILE.json",
+                   help="joint mapping: auto, a preset name, or a mapping .json file")
+    p.add_argument("--jobs", type=int, default=1, metavar="N", help="parallel worker processes")
+    p.add_argument("--report", metavar="FILE.json", help="write a JSON report per file")
+    p.add_argument("--fps", type=float, metavar="F", help="resample to this frame rate")
+    p.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    p.add_argument("--no-ik", action="store_true", help="skip leg IK and foot locking")
+    p.add_argument("--no-limits", action="store_true",
+                   help="let 3-DOF joints leave the rig's joint limits (knees/elbows still bend one way)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def collect_inputs(items: list[str]) -> tuple[list[str], list[str]]:
+    """(bvh files in a stable order, problems) from files and folders."""
+    files, problems = [], []
+    for item in items:
+        if os.path.isdir(item):
+            found = []
+            for root, dirs, names in os.walk(item):
+                dirs.sort()
+                found += [os.path.join(root, n) for n in sorted(names) if n.lower().endswith(".bvh")]
+            if not found:
+                problems.append(f"{item}: folder holds no .bvh files")
+            files += found
+        elif os.path.isfile(item):
+            files.append(item)
+        else:
+            problems.append(f"{item}: no such file or folder")
+    seen, unique = set(), []
+    for f in files:
+        key = os.path.realpath(f)
+        if key not in seen:
+            seen.add(key)
+            unique.append(f)
+    return unique, problems
+
+
+def plan_outputs(files: list[str], out_dir: str, ext: str) -> list[str]:
+    """DIR/<stem>.<ext>; inputs whose stems collide mirror their folders under DIR."""
+    stems: dict[str, list[str]] = {}
+    for f in files:
+        stems.setdefault(os.path.splitext(os.path.basename(f))[0].lower(), []).append(f)
+    colliding = [f for group in stems.values() if len(group) > 1 for f in group]
+    common = ""
+    if colliding:
+        dirs = [os.path.dirname(os.path.abspath(f)) for f in colliding]
+        common = os.path.commonpath(dirs)
+    out = []
+    for f in files:
+        stem = os.path.splitext(os.path.basename(f))[0]
+        if f in colliding:
+            rel = os.path.relpath(os.path.dirname(os.path.abspath(f)), common)
+            rel = "" if rel == "." else rel
+            out.append(os.path.join(out_dir, rel, stem + "." + ext))
+        else:
+            out.append(os.path.join(out_dir, stem + "." + ext))
+    return out
+
+
+def retarget_file(path: str, mapping: str = "auto", fps: float | None = None, ik: bool = True,
+                  limits: bool = True):
+    """Read + retarget one file -> (RetargetResult, seconds)."""
+    from ..motion.bvh import read_bvh
+    from ..motion.retarget import RetargetOptions, retarget
+
+    t0 = time.perf_counter()
+    motion = read_bvh(path)
+    opts = RetargetOptions(fps=fps, ik_legs=ik, foot_lock=ik, limits=limits)
+    result = retarget(motion, mapping, opts)
+    return result, time.perf_counter() - t0
+
+
+def _mapping_arg(spec: str):
+    return spec
+
+
+def _work(job) -> dict:
+    """One file: retarget and (for bvh) write. Returns a report entry (picklable)."""
+    path, out_path, args = job
+    entry = {"input": path, "output": out_path, "status": "failed"}
+    try:
+        from ..motion.bvh import write_bvh
+        from ..motion.retarget import result_to_motion
+
+        if os.path.exists(out_path) and not args["force"]:
+            raise FileExistsError(f"{out_path} exists; use --force to overwrite it")
+        result, seconds = retarget_file(path, args["mapping"], args["fps"], args["ik"], args["limits"])
+        entry.update(frames=result.n_frames, fps=round(1.0 / result.frame_time, 4),
+                     mapping={"preset": result.mapping.preset, "method": result.mapping.method,
+                              "joints": result.mapping.joints},
+                     metrics=result.metrics, warnings=result.warnings, rest=result.rest_used)
+        if args["format"] == "bvh":
+            t0 = time.perf_counter()
+            write_bvh(out_path, result_to_motion(result))
+            seconds += time.perf_counter() - t0
+            entry["status"] = "ok"
+        else:
+            entry["status"] = "retargeted"
+            entry["_result"] = result
+        entry["seconds"] = round(seconds, 4)
+    except Exception as exc:  # a failing file never stops the batch
+        entry["error"] = f"{type(exc).__name__}: {exc}" if not _is_ours(exc) else str(exc)
+    return entry
+
+
+def _is_ours(exc) -> bool:
+    from ..errors import VoiceAnimError
+    return isinstance(exc, (VoiceAnimError, FileExistsError))
+
+
+class _Progress:
+    def __init__(self, total: int, enabled: bool):
+        self.total, self.done = total, 0
+        self.enabled = enabled and total > 1
+        self.tty = sys.stderr.isatty()
+        self.t0 = time.perf_counter()
+
+    def step(self, label: str, ok: bool):
+        self.done += 1
+        if not self.enabled:
+            return
+        width = 30
+        filled = int(width * self.done / self.total)
+        bar = "#" * filled + "." * (width - filled)
+        el = time.perf_counter() - self.t0
+        msg = f"[{bar}] {self.done}/{self.total} {el:5.1f}s {'ok ' if ok else 'ERR'} {os.path.basename(label)}"
+        if self.tty:
+            sys.stderr.write("\r" + msg[:120].ljust(120))
+            if self.done == self.total:
+                sys.stderr.write("\n")
+        else:
+            sys.stderr.write(msg + "\n")
+        sys.stderr.flush()
+
+
+def _export_with_bpy(entries, fmt: str) -> None:
+    try:
+        import bpy  # noqa: F401
+    except Exception:
+        raise RuntimeError(f"--format {fmt} needs Blender's bpy module: pip install bpy==4.5.* "
+                           "(Python 3.11) or run inside 'blender -b --python-exit-code 1'; "
+                           "--format bvh works without it") from None
+    try:
+        batch = addon_module("operators.motion.batch")
+    except ImportError as exc:
+        raise RuntimeError(f"--format {fmt}: the Blender exporter (operators/batch.py) is not "
+                           f"available ({exc})") from None
+    ok = [e for e in entries if e["status"] == "retargeted"]
+    if not ok:
+        return
+    batch.export_results([e["_result"] for e in ok], [e["output"] for e in ok], fmt)
+    for e in ok:
+        e["status"] = "ok"
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    files, problems = collect_inputs(args.inputs)
+    for p in problems:
+        print(f"voice_anim retarget: {p}", file=sys.stderr)
+    if not files:
+        print("voice_anim retarget: nothing to do (no .bvh inputs)", file=sys.stderr)
+        return 1 if problems else 2
+    if args.jobs < 1:
+        print("voice_anim retarget: --jobs must be 1 or more", file=sys.stderr)
+        return 2
+    if args.fps is not None and args.fps <= 0:
+        print("voice_anim retarget: --fps must be positive", file=sys.stderr)
+        return 2
+    outs = plan_outputs(files, args.out, args.format)
+    shared = {"mapping": _mapping_arg(args.mapping), "fps": args.fps, "force": args.force,
+              "format": args.format, "ik": not args.no_ik, "limits": not args.no_limits}
+    jobs = [(f, o, shared) for f, o in zip(files, outs)]
+    progress = _Progress(len(jobs), not args.quiet)
+    entries = []
+    if args.jobs > 1 and len(jobs) > 1 and args.format == "bvh":
+        import multiprocessing as mp
+        with mp.get_context("spawn").Pool(min(args.jobs, len(jobs))) as pool:
+            for e in pool.imap(_work, jobs):
+                entries.append(e)
+                progress.step(e["input"], "error" not in e)
+    else:
+        for job in jobs:
+            e = _work(job)
+            entries.append(e)
+            progress.step(e["input"], "error" not in e)
+    if args.format != "bvh":
+        try:
+            _export_with_bpy(entries, args.format)
+        except Exception as exc:
+            for e in entries:
+                if e["status"] == "retargeted":
+                    e["status"] = "failed"
+                    e["error"] = str(exc)
+    failed = [e for e in entries if e["status"] != "ok"] + [{"input": p, "error": p} for p in problems]
+    for e in entries:
+        e.pop("_result", None)
+        if e["status"] != "ok":
+            print(f"FAILED {e['input']}: {e.get('error', 'unknown error')}", file=sys.stderr)
+    if args.report:
+        report = {"format": args.format, "files": entries, "ok": len(entries) - len(failed) + len(problems),
+                  "failed": len(failed), "problems": problems}
+        folder = os.path.dirname(os.path.abspath(args.report))
+        os.makedirs(folder, exist_ok=True)
+        tmp = args.report + ".tmp"
+        with open(tmp, "w", encoding="utf-8") as fh:
+            json.dump(report, fh, indent=2, default=_json_default)
+        os.replace(tmp, args.report)
+    n_ok = sum(1 for e in entries if e["status"] == "ok")
+    print(f"retargeted {n_ok} of {len(entries)} file(s) into {args.out}"
+          + (f"; {len(failed)} failed" if failed else ""), file=sys.stderr)
+    return 1 if failed else 0
+
+
+def _json_default(o):
+    try:
+        import numpy as np
+        if isinstance(o, np.generic):
+            return o.item()
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+    except ImportError:
+        pass
+    return str(o)

@@ -1,0 +1,498 @@
+"""Joint mapping: which source joint drives each of the 16 rig joints.
+
+A :class:`Mapping` maps target (rig) joint names to source joint names. It saves to and loads
+from JSON so users can keep and edit mappings. :data:`PRESETS` holds the conventions users meet
+(CMU cgspeed, CMU 3ds Max, Mixamo with any ``prefix:``, Daz/Poser, Rigify/metarig, HumanIK,
+Character Creator, Unreal mannequin, Bandai-Namco, MakeHuman). :func:`auto_map` first tries the
+presets on cleaned-up names (prefixes such as ``mixamorig7:``, ``Character1_``, ``CC_Base_``,
+``DEF-`` removed, case and separators ignored), then synonyms, then, when names say nothing,
+topology and geometry: the hips are the joint with two limbs going down and a spine going up,
+the chest is where two limbs leave the spine sideways, the thigh/shin (upper arm/forearm) pair is
+the two longest consecutive segments of a limb, left is +X when the toes point forward. A
+skeleton that is not a humanoid (the crab) raises :class:`~voice_anim.errors.MappingError`
+saying what was missing.
+
+Additions beyond the shared API: ``Mapping.tails`` optionally names, for the end joints
+(Head_comp, hands, feet), the source joints whose mean position is the bone's tail (``"Name@end"``
+means that joint's End Site); without it the retargeter derives the tail itself
+(:func:`end_tail_spec`). ``Mapping.method`` says how the mapping was found ('preset', 'names',
+'topology', 'file', 'user').
+"""
+from __future__ import annotations
+
+import json
+import os
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import rotations as rot
+from ..errors import MappingError
+from .rig import JOINT_NAMES
+
+__all__ = ["Mapping", "PRESETS", "auto_map", "resolve_mapping", "MappingError", "clean_name",
+           "end_tail_spec"]
+
+END_JOINTS = ("Head_comp", "Left_Hand", "Right_Hand", "Left_Foot", "Right_Foot")
+
+
+@dataclass
+class Mapping:
+    preset: str
+    joints: dict[str, str]  # target joint name -> source joint name
+    tails: dict[str, list[str]] = field(default_factory=dict)  # optional, end joints only
+    method: str = "preset"
+
+    def to_json(self) -> str:
+        return json.dumps({"format": "voice_anim.motion.mapping", "version": 1, "preset": self.preset,
+                           "method": self.method,
+                           "joints": {k: self.joints[k] for k in JOINT_NAMES if k in self.joints},
+                           "tails": self.tails}, indent=2)
+
+    @classmethod
+    def from_json(cls, text_or_path) -> "Mapping":
+        src = str(text_or_path)
+        where = "mapping JSON"
+        if not src.lstrip().startswith("{"):
+            where = src
+            try:
+                with open(src, encoding="utf-8") as fh:
+                    src = fh.read()
+            except OSError as exc:
+                raise MappingError(f"{where}: cannot read the mapping file ({exc.strerror or exc})") from None
+        try:
+            data = json.loads(src)
+        except json.JSONDecodeError as exc:
+            raise MappingError(f"{where}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+        if not isinstance(data, dict) or not isinstance(data.get("joints"), dict):
+            raise MappingError(f"{where}: a mapping file is an object with a \"joints\" object "
+                               "(rig joint name -> source joint name)")
+        joints = {str(k): str(v) for k, v in data["joints"].items()}
+        unknown = sorted(set(joints) - set(JOINT_NAMES))
+        if unknown:
+            raise MappingError(f"{where}: unknown rig joint(s) {', '.join(unknown)}; rig joints are "
+                               f"{', '.join(JOINT_NAMES)}")
+        tails = {str(k): [str(x) for x in (v if isinstance(v, list) else [v])]
+                 for k, v in (data.get("tails") or {}).items()}
+        return cls(str(data.get("preset", "custom")), joints, tails, str(data.get("method", "file")))
+
+    def missing(self) -> list[str]:
+        return [n for n in JOINT_NAMES if n not in self.joints]
+
+    def validate(self, motion) -> None:
+        names = set(motion.names)
+        missing = self.missing()
+        if missing:
+            raise MappingError(f"mapping '{self.preset}' leaves rig joint(s) unmapped: "
+                               f"{', '.join(missing)}; map every rig joint to a source joint")
+        absent = [f"{t} -> {s}" for t, s in self.joints.items() if s not in names]
+        if absent:
+            raise MappingError(f"mapping '{self.preset}' names source joint(s) that "
+                               f"{os.path.basename(motion.path or 'the clip')} does not have: "
+                               f"{', '.join(absent)}")
+        used = [s for s in self.joints.values()]
+        dup = sorted({s for s in used if used.count(s) > 1})
+        if dup:
+            raise MappingError(f"mapping '{self.preset}' uses source joint(s) twice: {', '.join(dup)}")
+
+
+# --------------------------------------------------------------------------- name cleaning
+_PREFIXES = [re.compile(p, re.I) for p in (
+    r"^.*[:|]",                 # mixamorig:, mixamorig7:, any namespace
+    r"^character\d*_",          # HumanIK Character1_
+    r"^cc_base_",               # Character Creator
+    r"^(def|org|mch|drv)[-_.]",  # Rigify layers
+    r"^bip\d*[_ ]",             # 3ds Max Biped
+    r"^joint_",
+)]
+
+
+def clean_name(name: str) -> str:
+    """Lower-case name without namespace/known prefixes and without separators."""
+    n = name.strip()
+    for rx in _PREFIXES:
+        n = rx.sub("", n)
+    return re.sub(r"[\s_\-.]", "", n).lower()
+
+
+def _p(**pairs: str) -> dict[str, tuple[str, ...]]:
+    return {k: tuple(clean_name(x) for x in v.split(",")) for k, v in pairs.items()}
+
+
+def _sided(hip, trunk, neck, head, arm, fore, hand, thigh, shin, foot, L="Left", R="Right"):
+    """Build a preset table where '{s}' in a pattern is the side token."""
+    table = {"Hip": hip, "Trunk_comp": trunk, "Neck": neck, "Head_comp": head}
+    for side, tok in (("Left", L), ("Right", R)):
+        table[f"{side}_Shoulder"] = arm.format(s=tok)
+        table[f"{side}_Forearm"] = fore.format(s=tok)
+        table[f"{side}_Hand"] = hand.format(s=tok)
+        table[f"{side}_Thigh"] = thigh.format(s=tok)
+        table[f"{side}_Shin"] = shin.format(s=tok)
+        table[f"{side}_Foot"] = foot.format(s=tok)
+    return _p(**table)
+
+
+# Each preset: target -> candidate cleaned names, first match wins.
+_PRESET_TABLES: dict[str, dict[str, tuple[str, ...]]] = {
+    "cmu": _sided("Hips", "Spine", "Neck1", "Head", "{s}Arm", "{s}ForeArm", "{s}Hand",
+                  "{s}UpLeg", "{s}Leg", "{s}Foot"),
+    "3dsmax": _sided("Hips", "Chest", "Neck", "Head", "{s}Shoulder", "{s}Elbow", "{s}Wrist",
+                     "{s}Hip", "{s}Knee", "{s}Ankle"),
+    "mixamo": _sided("Hips", "Spine", "Neck", "Head", "{s}Arm", "{s}ForeArm", "{s}Hand",
+                     "{s}UpLeg", "{s}Leg", "{s}Foot"),
+    "humanik": _sided("Hips", "Spine", "Neck,Neck1", "Head", "{s}Arm", "{s}ForeArm", "{s}Hand",
+                      "{s}UpLeg", "{s}Leg", "{s}Foot"),
+    "daz": _sided("hip", "abdomen,abdomenLower", "neck,neckLower", "head", "{s}Shldr,{s}ShldrBend",
+                  "{s}ForeArm,{s}ForearmBend", "{s}Hand", "{s}Thigh,{s}ThighBend", "{s}Shin",
+                  "{s}Foot", L="l", R="r"),
+    "makehuman": _sided("hip", "abdomen", "neck1,neck", "head", "{s}shoulder", "{s}elbow", "{s}hand",
+                        "{s}hip", "{s}knee", "{s}foot", L="l", R="r"),
+    "rigify": _sided("spine,hips", "spine.001", "spine.004,neck", "spine.006,head",
+                     "upper_arm.{s}", "forearm.{s}", "hand.{s}", "thigh.{s}", "shin.{s}",
+                     "foot.{s}", L="L", R="R"),
+    "cc": _sided("Hip", "Waist", "NeckTwist01,NeckTwist02", "Head", "{s}_Upperarm", "{s}_Forearm",
+                 "{s}_Hand", "{s}_Thigh", "{s}_Calf", "{s}_Foot", L="L", R="R"),
+    "unreal": _sided("pelvis", "spine_01", "neck_01", "head", "upperarm_{s}", "lowerarm_{s}",
+                     "hand_{s}", "thigh_{s}", "calf_{s}", "foot_{s}", L="l", R="r"),
+    "bandai_namco": _sided("Hips", "Spine", "Neck", "Head", "UpperArm_{s}", "LowerArm_{s}",
+                           "Hand_{s}", "UpperLeg_{s}", "LowerLeg_{s}", "Foot_{s}", L="L", R="R"),
+}
+PRESET_DESCRIPTIONS = {
+    "cmu": "CMU cgspeed MotionBuilder-friendly (Hips, Spine, Neck1, LeftArm, LeftUpLeg...)",
+    "3dsmax": "CMU cgspeed 3ds Max-friendly (LeftShoulder = upper arm, LeftHip, LeftKnee...)",
+    "mixamo": "Mixamo, any 'prefix:' (mixamorig:Hips, mixamorig7:LeftArm...)",
+    "humanik": "Autodesk HumanIK (Character1_Hips, Character1_LeftArm...)",
+    "daz": "Daz/Poser (hip, abdomen, lShldr, lForeArm, lThigh, lShin...)",
+    "makehuman": "MakeHuman (hip, abdomen, lshoulder, lelbow, lhip, lknee...)",
+    "rigify": "Rigify metarig / DEF- bones (spine, upper_arm.L, thigh.L...)",
+    "cc": "Reallusion Character Creator (CC_Base_Hip, CC_Base_L_Upperarm...)",
+    "unreal": "Unreal mannequin (pelvis, spine_01, upperarm_l, thigh_l, calf_l...)",
+    "bandai_namco": "Bandai-Namco research dataset (Hips, UpperArm_L, UpperLeg_L...)",
+}
+PRESETS = _PRESET_TABLES  # name -> {target joint: candidate cleaned source names}
+
+
+def _match_preset(names: list[str], table) -> dict[str, str]:
+    cleaned: dict[str, str] = {}
+    for n in names:
+        cleaned.setdefault(clean_name(n), n)
+    # Rigify's "spine.001" cleans to "spine001"; keep a raw lower-case lookup too
+    raw = {n.lower(): n for n in names}
+    out = {}
+    for target, cands in table.items():
+        for c in cands:
+            hit = cleaned.get(c) or raw.get(c)
+            if hit is not None and hit not in out.values():
+                out[target] = hit
+                break
+    return out
+
+
+def preset_mapping(motion, preset: str) -> Mapping:
+    if preset not in _PRESET_TABLES:
+        raise MappingError(f"unknown mapping preset {preset!r}; presets are "
+                           f"{', '.join(_PRESET_TABLES)} (or 'auto', or a .json file)")
+    joints = _match_preset(motion.names, _PRESET_TABLES[preset])
+    m = Mapping(preset, joints, {}, "preset")
+    missing = m.missing()
+    if missing:
+        raise MappingError(f"preset '{preset}' does not fit {os.path.basename(motion.path or 'the clip')}: "
+                           f"no source joint for {', '.join(missing)}; try --mapping auto")
+    return m
+
+
+# --------------------------------------------------------------------------- topology
+def _pose_positions(motion) -> np.ndarray:
+    """Rest positions (Y-up assumed after normalize)."""
+    return motion.rest_positions()
+
+
+def _subtree_leaves(children, i):
+    out, stack = [], [i]
+    while stack:
+        k = stack.pop()
+        ch = children[k]
+        if not ch:
+            out.append(k)
+        stack.extend(ch)
+    return out
+
+
+def _path(parents, a, b) -> list[int]:
+    """Joints from a (ancestor) down to b, inclusive."""
+    chain = [b]
+    while chain[-1] != a and chain[-1] >= 0:
+        chain.append(int(parents[chain[-1]]))
+    if chain[-1] != a:
+        return []
+    return chain[::-1]
+
+
+def _limb_pair(chain: list[int], pos, samples=None) -> tuple[int, int, int] | None:
+    """(upper, lower, end) joints of a limb chain: the middle one is the joint that bends the
+    most over the clip (elbow/knee); without motion, the two longest consecutive segments."""
+    # collapse joints sitting on the same point (zero-length segments), keep the first
+    keep = [chain[0]]
+    for k in chain[1:]:
+        if np.linalg.norm(pos[k] - pos[keep[-1]]) > 1e-6:
+            keep.append(k)
+    if len(keep) < 3:
+        return None
+    if samples is not None and samples.shape[0] >= 3:
+        pts = samples[:, keep]  # (S, n, 3)
+        a = pts[:, 1:-1] - pts[:, :-2]
+        b = pts[:, 2:] - pts[:, 1:-1]
+        cos = np.sum(a * b, -1) / np.maximum(np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1), 1e-12)
+        spread = np.degrees(np.arccos(np.clip(cos, -1, 1))).std(axis=0)
+        seg = np.linalg.norm(np.diff(pos[keep], axis=0), axis=1)
+        # ignore tiny segments (fingers, toes) as the bending joint's neighbours
+        long_enough = (seg[:-1] > 0.25 * seg.max()) & (seg[1:] > 0.25 * seg.max())
+        if np.any(long_enough) and spread[long_enough].max() > 5.0:
+            k = int(np.argmax(np.where(long_enough, spread, -1.0)))
+            return keep[k], keep[k + 1], keep[k + 2]
+    seg = np.linalg.norm(np.diff(pos[keep], axis=0), axis=1)
+    k = int(np.argmax(seg[:-1] + seg[1:]))
+    return keep[k], keep[k + 1], keep[k + 2]
+
+
+def topology_map(motion) -> Mapping:
+    """Map by hierarchy and geometry only (names ignored)."""
+    names = motion.names
+    parents = motion.parents
+    J = len(names)
+    pos = _pose_positions(motion)
+    wq0 = None
+    if motion.n_frames:
+        # the first frame is more telling than the OFFSET pose (some files keep everything in
+        # position channels, or rest lying down)
+        wq0, wp0 = motion.subset_frames([0]).world_transforms()
+        wq0, pos = wq0[0], wp0[0]
+    samples = None
+    if motion.n_frames >= 3:
+        sel = np.unique(np.linspace(0, motion.n_frames - 1, min(motion.n_frames, 120)).astype(int))
+        samples = motion.subset_frames(sel).world_positions()
+    ends = pos.copy()
+    for i, j in enumerate(motion.joints):
+        if j.end_site is not None:
+            ends[i] = pos[i] + (j.end_site if wq0 is None else rot.qrot(wq0[i], j.end_site))
+    children = [[] for _ in range(J)]
+    for i, p in enumerate(parents):
+        if p >= 0:
+            children[p].append(i)
+    height = float(np.ptp(np.concatenate([pos, ends])[:, 1])) or 1.0
+    sig = 0.1 * height
+    fname = os.path.basename(motion.path or "the clip")
+
+    def subtree_reach(c):
+        leaves = _subtree_leaves(children, c)
+        return leaves, ends[leaves]
+
+    best = None
+    reasons = []
+    for h in range(J):
+        subs = []
+        for c in children[h]:
+            leaves, pts = subtree_reach(c)
+            d = pts - pos[h]
+            reach = np.linalg.norm(d, axis=1)
+            if reach.max() < sig:
+                continue
+            far = leaves[int(np.argmax(reach))]
+            subs.append((c, leaves, d, far))
+        if len(subs) < 3:
+            continue
+        down = [s for s in subs if s[2][:, 1].min() < -0.3 * height]
+        up = [s for s in subs if s[2][:, 1].max() > 0.3 * height]
+        if len(subs) > 4:
+            reasons.append(f"joint {names[h]!r} has {len(subs)} limbs")
+            continue
+        if len(down) >= 2 and len(up) >= 1:
+            best = (h, down, up)
+            break
+        reasons.append(f"joint {names[h]!r} has {len(down)} limb(s) going down and {len(up)} going up")
+    if best is None:
+        why = "; ".join(reasons[:3]) or "no joint has three or more limbs"
+        raise MappingError(f"{fname} does not look like a humanoid: found no hips (a joint with two "
+                           f"legs going down and a spine going up) — {why}. A humanoid needs a spine, "
+                           "two legs and two arms; map it by hand with a .json mapping if it is one")
+    hips, down, up = best
+    # legs: the two lowest-reaching downward subtrees
+    down = sorted(down, key=lambda s: s[2][:, 1].min())[:2]
+    legs = []
+    for c, leaves, d, far in down:
+        lowest = leaves[int(np.argmin(d[:, 1]))]
+        chain = _path(parents, hips, lowest)[1:]
+        pair = _limb_pair(chain, pos, samples)
+        if pair is None:
+            raise MappingError(f"{fname}: the leg from {names[c]!r} has fewer than two segments")
+        legs.append(pair)
+    spine_sub = max(up, key=lambda s: s[2][:, 1].max())
+    c, leaves, d, far = spine_sub
+    top = leaves[int(np.argmax(d[:, 1]))]
+    head_path = _path(parents, hips, top)[1:]
+    # chest: first joint on the head path with two sideways limbs
+    chest = None
+    arms = []
+    for k in head_path:
+        side = []
+        for ch in children[k]:
+            if ch in head_path:
+                continue
+            lv, pts = subtree_reach(ch)
+            reach = np.linalg.norm(pts - pos[k], axis=1)
+            if reach.max() > 0.2 * height:
+                far_leaf = lv[int(np.argmax(reach))]
+                side.append((ch, far_leaf, float(reach.max())))
+        if len(side) >= 2:
+            chest = k
+            side = sorted(side, key=lambda s: -abs(s[2]))[:2]
+            for ch, leaf, _ in side:
+                chain = _path(parents, k, leaf)[1:]
+                pair = _limb_pair(chain, pos, samples)
+                if pair is None:
+                    raise MappingError(f"{fname}: the arm from {names[ch]!r} has fewer than two segments")
+                arms.append(pair)
+            break
+    if chest is None:
+        raise MappingError(f"{fname} does not look like a humanoid: the spine above "
+                           f"{names[hips]!r} has no joint with two arms leaving sideways")
+    # trunk: first joint above the hips with a non-zero offset; head/neck near the top
+    i_chest = head_path.index(chest)
+    trunk = next((k for k in head_path[:i_chest + 1] if np.linalg.norm(pos[k] - pos[hips]) > 1e-6 * height),
+                 head_path[0])
+    above = head_path[i_chest + 1:]
+    if not above:
+        raise MappingError(f"{fname}: nothing above the chest {names[chest]!r} for the neck and head")
+    top_pt = ends[top]
+    cand = [k for k in above if np.linalg.norm(top_pt - pos[k]) >= 0.06 * height]
+    head = cand[-1] if cand else above[-1]
+    neck = int(parents[head]) if parents[head] != chest and parents[head] >= 0 else head
+    if neck == head:
+        raise MappingError(f"{fname}: cannot tell the neck from the head above {names[chest]!r}")
+    if trunk in (chest, neck) and trunk == neck:
+        raise MappingError(f"{fname}: the spine is too short to map")
+    # left/right: left is +X when the character faces +Z; facing from the toes
+    fwd = np.zeros(3)
+    for th, sh, ft in legs:
+        toe_leaves = _subtree_leaves(children, ft)
+        fwd += (ends[toe_leaves].mean(0) - pos[ft])
+    fwd[1] = 0
+    if np.linalg.norm(fwd) < 1e-9:
+        fwd = np.array([0.0, 0.0, 1.0])
+    left_dir = np.cross([0.0, 1.0, 0.0], fwd)
+    legs.sort(key=lambda pr: -float(pos[list(pr)].mean(0) @ left_dir))
+    arms.sort(key=lambda pr: -float(pos[list(pr)].mean(0) @ left_dir))
+    j = {"Hip": hips, "Trunk_comp": trunk, "Neck": neck, "Head_comp": head}
+    for side, leg, arm in zip(("Left", "Right"), legs, arms):
+        j[f"{side}_Thigh"], j[f"{side}_Shin"], j[f"{side}_Foot"] = leg
+        j[f"{side}_Shoulder"], j[f"{side}_Forearm"], j[f"{side}_Hand"] = arm
+    used = list(j.values())
+    if len(set(used)) != len(used):
+        raise MappingError(f"{fname}: topology mapping is ambiguous (a source joint would drive two "
+                           "rig joints); give a .json mapping")
+    return Mapping("topology", {k: names[v] for k, v in j.items()}, {}, "topology")
+
+
+# --------------------------------------------------------------------------- synonyms
+_SYN = {
+    "Hip": ["hips", "hip", "pelvis", "root"],
+    "Trunk_comp": ["spine", "spine1", "abdomen", "waist", "torso", "chest", "spine01", "back", "lowerback"],
+    "Neck": ["neck1", "neck", "neck01", "neckupper"],
+    "Head_comp": ["head"],
+}
+_SIDE_SYN = {
+    "Shoulder": ["arm", "upperarm", "shldr", "shoulder", "uparm", "humerus"],
+    "Forearm": ["forearm", "lowerarm", "elbow", "lowarm"],
+    "Hand": ["hand", "wrist"],
+    "Thigh": ["upleg", "upperleg", "thigh", "hip", "femur"],
+    "Shin": ["leg", "lowerleg", "shin", "calf", "knee", "lowleg"],
+    "Foot": ["foot", "ankle"],
+}
+
+
+def _side_variants(side: str, word: str) -> list[str]:
+    s, l1 = ("left", "l") if side == "Left" else ("right", "r")
+    return [s + word, word + s, l1 + word, word + l1]
+
+
+def synonym_map(motion) -> dict[str, str]:
+    cleaned = {}
+    for n in motion.names:
+        cleaned.setdefault(clean_name(n), n)
+    out = {}
+    for t, words in _SYN.items():
+        for w in words:
+            if w in cleaned and cleaned[w] not in out.values():
+                out[t] = cleaned[w]
+                break
+    for side in ("Left", "Right"):
+        for part, words in _SIDE_SYN.items():
+            for w in words:
+                hit = next((cleaned[v] for v in _side_variants(side, w) if v in cleaned), None)
+                if hit is not None and hit not in out.values():
+                    out[f"{side}_{part}"] = hit
+                    break
+    return out
+
+
+# --------------------------------------------------------------------------- entry points
+def auto_map(motion) -> Mapping:
+    """Find a mapping for ``motion``: presets, then synonyms, then topology/geometry."""
+    best_partial: dict[str, str] = {}
+    for name, table in _PRESET_TABLES.items():
+        joints = _match_preset(motion.names, table)
+        if len(joints) == len(JOINT_NAMES):
+            return Mapping(name, joints, {}, "preset")
+        if len(joints) > len(best_partial):
+            best_partial = joints
+    syn = synonym_map(motion)
+    if len(syn) == len(JOINT_NAMES):
+        return Mapping("auto", syn, {}, "names")
+    try:
+        return topology_map(motion)
+    except MappingError as exc:
+        partial = syn if len(syn) > len(best_partial) else best_partial
+        missing = [n for n in JOINT_NAMES if n not in partial]
+        raise MappingError(f"{exc} (names matched {len(partial)} of {len(JOINT_NAMES)} rig joints; "
+                           f"missing: {', '.join(missing)})") from None
+
+
+def resolve_mapping(motion, spec="auto") -> Mapping:
+    """``spec``: 'auto', a preset name, a path to a .json mapping, JSON text, or a Mapping."""
+    if isinstance(spec, Mapping):
+        m = spec
+    elif spec is None or spec == "auto":
+        m = auto_map(motion)
+    elif isinstance(spec, dict):
+        m = Mapping("user", dict(spec), {}, "user")
+    elif isinstance(spec, str) and (spec.endswith(".json") or os.path.sep in spec or spec.lstrip().startswith("{")):
+        m = Mapping.from_json(spec)
+    elif isinstance(spec, str):
+        m = preset_mapping(motion, spec)
+    else:
+        raise MappingError(f"mapping must be 'auto', a preset name, a .json path or a Mapping, not {spec!r}")
+    m.validate(motion)
+    return m
+
+
+def end_tail_spec(motion, source_joint: str, target_joint: str) -> list[str]:
+    """Source points whose mean is the tail of an end bone: End Site ('X@end'), a top/end child,
+    the children (fingers/toes, thumbs excluded), or [] (extend the joint's own offset)."""
+    i = motion.index(source_joint)
+    kids = motion.children(i)
+    names = motion.names
+    if target_joint == "Head_comp":
+        tops = [k for k in kids if re.search(r"top|end|nose", names[k], re.I)]
+        if tops:
+            return [names[tops[0]]]
+        if motion.joints[i].end_site is not None:
+            return [f"{source_joint}@end"]
+        return []
+    good = [k for k in kids if not re.search(r"thumb|eye|jaw|twist|roll|ik|pole", names[k], re.I)
+            and np.linalg.norm(motion.joints[k].offset) > 1e-9]
+    if good:
+        return [names[k] for k in good]
+    if motion.joints[i].end_site is not None and np.linalg.norm(motion.joints[i].end_site) > 1e-9:
+        return [f"{source_joint}@end"]
+    return []

@@ -1,0 +1,1051 @@
+"""Retarget a BVH :class:`~voice_anim.motion.bvh.Motion` onto the 16-joint rig (numpy, no bpy).
+
+Method (after the MakeWalk / Rokoko / Auto-Rig Pro common core, plus the paper behind issue 3):
+
+1. **Normalise** the clip to Y-up metres (:func:`voice_anim.motion.bvh.normalize`), resolve the mapping.
+2. **Source FK** over all frames at once: world rotations ``S`` and positions of every joint.
+   The *bone direction* of a rig joint is the source direction from its mapped joint to the
+   joint mapped on the rig joint's tail (the next mapped joint, or fingers/toes/End Site).
+3. **Rest-pose alignment in world space**: the source rest is the OFFSET pose or frame 0
+   (``rest='auto'`` picks the one whose bone directions are closer to the rig's T-pose, so the
+   cgspeed files, whose frame 0 is a T-pose and OFFSET pose is not, use frame 0). A global
+   rotation ``G`` turns the rig's facing onto the source's; per bone, ``A = S_rest^-1 *
+   Q(G d_rig -> d_src) * G * R_rest`` (``Q`` the shortest arc between the rest bone directions)
+   so the reference frame ``S(t) * A`` twists like the source while it is T-pose-aligned.
+4. **Desired world frames**: the reference swung onto the exact source bone direction. The twist
+   of the hips and the trunk comes from the source's hip and shoulder lines, the twist of the
+   thigh and the upper arm from the plane of the knee/elbow (so the 1-DOF knee and the 1-DOF
+   elbow flexion can reach the source's bend), blended back to the reference when the limb is
+   straight.
+5. **Local frames, DOF projection and direction correction**, joint by joint from the root down,
+   against the *actual* (projected) parent: ``P = R_rest^-1 R_parent_rest W_parent^-1 W``, Euler
+   decomposition in the joint's rotation order, locked axes zeroed, then the bone direction is
+   corrected: for the 2-DOF joints (X then Z, or X then Y) the two angles are solved in closed
+   form so the bone points exactly along the source bone (equivalent to rotating it about
+   ``I3 = I1 x I2`` by the angle between source bone ``I1`` and target bone ``I2``, but staying
+   inside the DOF); hinges take the in-plane angle, clamped to their limits.
+6. **Root translation** = source hip path scaled by the leg-length ratio (thigh + shin), then
+   **ground alignment** so the feet stand on y = 0 during contacts.
+7. **Foot contacts** (SAN style, :mod:`voice_anim.motion.contacts`) on the source ankles, foot locking
+   at the mean contact position with 2t^3 - 3t^2 + 1 blends, and **CCD IK** (:mod:`voice_anim.motion.ik`)
+   on the legs (optionally the arms towards the scaled source wrists); floor penetration is
+   lifted by the same IK. The feet keep their world orientation.
+8. Quaternion hemisphere continuity and Euler unwrapping per joint.
+
+Joint limits: knees and elbows always bend one way; with ``RetargetOptions.limits`` (default)
+every limited joint, 3-DOF ones included, stays inside ``rig.limits`` exactly as Blender's Limit
+Rotation constraint (bone order, smaller-|angles| triple) would clamp it, so the pose Blender
+shows is the pose computed and measured here; the leg CCD respects the thigh limits too.
+
+Additions beyond the shared API: ``RetargetOptions`` also has ``ground``, ``blend_seconds``,
+``units``, ``up``, ``limits`` and ``compute_metrics``; ``RetargetResult`` also carries ``world_rotations``
+(F,16,4 bone frames in world), ``tails`` (F,16,3), ``source_path``, ``rest_used`` ('bind' or
+'first_frame') and ``scale`` (rig leg length / source leg length). ``source_skeleton()`` exposes
+the per-rig-joint source heads/tails/directions used by the solve and the metrics.
+``ik_arms`` pulls the wrists onto the source wrists scaled by arm length, which trades some
+bone-direction fidelity (about 10 deg on the arm bones of CMU 02_05) for hand placement; it is
+off by default.
+
+Every step is vectorized over frames; Python loops run over joints, CCD iterations and contact
+runs only. The metrics (:mod:`voice_anim.motion.metrics`) are computed into ``RetargetResult.metrics``.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import bvh as bvh_mod
+from . import contacts as contacts_mod
+from . import ik as ik_mod
+from . import rotations as rot
+from ..errors import MappingError
+from .mapping import END_JOINTS, Mapping, end_tail_spec, resolve_mapping
+from .rig import RIG, Rig
+
+__all__ = ["RetargetOptions", "RetargetResult", "retarget", "result_to_motion", "SourceSkeleton",
+           "source_skeleton"]
+
+_Y = np.array([0.0, 1.0, 0.0])
+_X = np.array([1.0, 0.0, 0.0])
+_HINGE_PARENT = {"Left_Thigh": "Left_Shin", "Right_Thigh": "Right_Shin",
+                 "Left_Shoulder": "Left_Forearm", "Right_Shoulder": "Right_Forearm"}
+
+
+@dataclass
+class RetargetOptions:
+    ik_legs: bool = True  # CCD IK on the legs (foot locking and floor)
+    ik_arms: bool = False  # CCD IK pulling the wrists onto the scaled source wrists
+    foot_lock: bool = True  # lock feet during detected contacts
+    fps: float | None = None  # resample the source to this frame rate first
+    rest: str = "auto"  # 'auto' | 'first_frame' | 'bind' (the OFFSET pose)
+    ground: bool = True  # shift the root so the feet stand on y = 0
+    blend_seconds: float = 5.0 / 30.0  # foot-lock blend in/out (~5 frames at 30 fps)
+    units: str = "auto"  # passed to bvh.normalize
+    up: str = "auto"
+    compute_metrics: bool = True
+    limits: bool = True  # keep 3-DOF joints inside rig.limits too (as the Blender rig's constraints do)
+
+
+@dataclass
+class RetargetResult:
+    names: tuple[str, ...]  # == rig.JOINT_NAMES
+    frame_time: float
+    local_quaternions: np.ndarray  # (F,16,4) pose rotation of each joint in its rest frame
+    euler: np.ndarray  # (F,16,3) radians, X/Y/Z components, joint rotation_order, continuous
+    root_translation: np.ndarray  # (F,3) Hip head, world Y-up metres
+    world_positions: np.ndarray  # (F,16,3) joint heads after everything
+    foot_contacts: np.ndarray  # (F,2) bool, left/right (detected on the source)
+    mapping: Mapping
+    metrics: dict = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+    world_rotations: np.ndarray | None = None  # (F,16,4) bone frames in world
+    tails: np.ndarray | None = None  # (F,16,3) bone tails in world
+    source_path: str | None = None
+    rest_used: str = ""
+    scale: float = 1.0  # rig leg length / source leg length
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.local_quaternions.shape[0])
+
+
+# --------------------------------------------------------------------------- source side
+@dataclass
+class SourceSkeleton:
+    """The normalised source reduced to what the rig needs: per rig joint, head/tail world
+    positions over frames, world rotation of the mapped joint, and the chosen rest."""
+
+    heads: np.ndarray  # (F,16,3)
+    tails: np.ndarray  # (F,16,3)
+    rotations: np.ndarray  # (F,16,4) world rotation of each mapped source joint
+    rest_heads: np.ndarray  # (16,3)
+    rest_tails: np.ndarray  # (16,3)
+    rest_rotations: np.ndarray  # (16,4)
+    rest_used: str
+    body_height: float
+    leg_length: float  # mean thigh + shin length, metres
+    # reference_frames() of this skeleton, kept by the first call (per rig): the solve and the
+    # metrics both need it
+    _ref_cache: tuple | None = field(default=None, repr=False, compare=False)
+    _dir_cache: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def directions(self) -> np.ndarray:
+        """(F,16,3) unit bone directions (computed once; read-only)."""
+        if self._dir_cache is None:
+            d = self.tails - self.heads
+            d = d / np.maximum(rot.vnorm(d, keepdims=True), 1e-12)
+            d.flags.writeable = False
+            self._dir_cache = d
+        return self._dir_cache
+
+
+def _tail_points(motion, mapping: Mapping, rig: Rig, wq, wp, col=None) -> np.ndarray:
+    """(F,16,3) source tail point of every rig bone. ``col``: column of each source joint in
+    ``wq``/``wp`` (None: the joint's own index)."""
+    names = motion.names
+    idx = {n: i for i, n in enumerate(names)}
+    def c_of(k):
+        if col is None:
+            return k
+        if col[k] < 0:  # _source_joints_read and this function disagree: a bug, not bad input
+            raise AssertionError(f"source joint {names[k]!r} has no world transform column")
+        return int(col[k])
+
+    child_of = _chain_children(rig)
+    F = wp.shape[0]
+    tails = np.empty((F, len(rig.names), 3))
+    for j, tname in enumerate(rig.names):
+        src_j = idx[mapping.joints[tname]]
+        src = c_of(src_j)
+        c = child_of.get(tname)
+        if c is not None:
+            tails[:, j] = wp[:, c_of(idx[mapping.joints[c]])]
+            continue
+        spec = mapping.tails.get(tname) or end_tail_spec(motion, mapping.joints[tname], tname)
+        pts = []
+        for s in spec:
+            if s.endswith("@end"):
+                k = idx.get(s[:-4])
+                if k is not None and motion.joints[k].end_site is not None:
+                    pts.append(wp[:, c_of(k)] + rot.qrot(wq[:, c_of(k)], motion.joints[k].end_site))
+            elif s in idx:
+                pts.append(wp[:, c_of(idx[s])])
+        if pts:
+            tails[:, j] = np.mean(pts, axis=0)
+        else:  # extend the joint's own offset, rotated by the joint
+            off = motion.joints[src_j].offset
+            if np.linalg.norm(off) < 1e-9:
+                off = np.array([0.0, 0.1, 0.0])
+            tails[:, j] = wp[:, src] + rot.qrot(wq[:, src], off)
+        # guard against zero-length end bones
+        bad = rot.vnorm(tails[:, j] - wp[:, src]) < 1e-9
+        if np.any(bad):
+            tails[bad, j] = wp[bad, src] + rot.qrot(wq[bad, src], np.array([0.0, 0.1, 0.0]))
+    return tails
+
+
+def _source_joints_read(motion, mapping: Mapping, rig: Rig) -> list[int]:
+    """Indices of the source joints whose world transforms :func:`source_skeleton` reads (the
+    mapped joints and the tail points of _tail_points); the FK needs only them and their
+    ancestors (fingers, thumbs, toes... are never read)."""
+    idx = {n: i for i, n in enumerate(motion.names)}
+    child_of = _chain_children(rig)
+    out = set()
+    for tname in rig.names:
+        out.add(idx[mapping.joints[tname]])
+        if child_of.get(tname) is not None:
+            continue  # the child's mapped joint, already in
+        spec = mapping.tails.get(tname) or end_tail_spec(motion, mapping.joints[tname], tname)
+        for s in spec:
+            k = idx.get(s[:-4] if s.endswith("@end") else s)
+            if k is not None:
+                out.add(k)
+    return sorted(out)
+
+
+def _chain_children(rig: Rig) -> dict[str, str]:
+    out = {}
+    for j, name in enumerate(rig.names):
+        for k, other in enumerate(rig.names):
+            if rig.parents[k] == j and np.linalg.norm(rig.heads[k] - rig.tails[j]) < 1e-6:
+                out[name] = other
+                break
+    return out
+
+
+def _rest_score(dirs: np.ndarray, rig: Rig, heads: np.ndarray) -> float:
+    """Mean angle (deg) between rest bone directions and the rig's, after facing alignment."""
+    g = _facing_rotation(heads, rig)
+    tgt = rig.tails - rig.heads
+    tgt = tgt / rot.vnorm(tgt, keepdims=True)
+    tgt = rot.qrot(g, tgt)
+    cos = np.clip(rot.vdot(dirs, tgt), -1, 1)
+    return float(np.degrees(np.arccos(cos)).mean())
+
+
+def _facing_rotation(heads: np.ndarray, rig: Rig) -> np.ndarray:
+    """Quaternion G taking the rig's rest body frame (left=+X, up=+Y) onto the source's."""
+    n = rig.names
+    i = {k: n.index(k) for k in n}
+    lat = (heads[i["Left_Thigh"]] - heads[i["Right_Thigh"]]) + \
+          (heads[i["Left_Shoulder"]] - heads[i["Right_Shoulder"]])
+    up = heads[i["Neck"]] - heads[i["Hip"]]
+    return _frame_quat(up, lat)
+
+
+def _frame_quat(y_dir: np.ndarray, x_hint: np.ndarray) -> np.ndarray:
+    """Quaternion of the frame with Y along ``y_dir`` and X as close as possible to ``x_hint``."""
+    y = y_dir / np.maximum(rot.vnorm(y_dir, keepdims=True), 1e-12)
+    x = x_hint - y * rot.vdot(x_hint, y, keepdims=True)
+    nx = rot.vnorm(x, keepdims=True)
+    # fall back to any perpendicular when the hint is parallel to y
+    alt = rot.cross(y, np.where(np.abs(y[..., :1]) < 0.9, _X, np.array([0.0, 0.0, 1.0])))
+    x = np.where(nx < 1e-9, alt, x)
+    x = x / np.maximum(rot.vnorm(x, keepdims=True), 1e-12)
+    z = rot.cross(x, y)
+    return rot.qfrom_matrix(np.stack([x, y, z], axis=-1))
+
+
+def source_skeleton(motion, mapping: Mapping, rig: Rig = RIG, rest: str = "auto",
+                    world=None) -> SourceSkeleton:
+    # world: (wq, wp) of every joint, or (sub, wq, wp) of the joints sub (world_transforms_of)
+    if world is None:
+        world = motion.world_transforms()
+    col = None
+    if len(world) == 3:
+        sub, wq, wp = world
+        col = np.full(len(motion.joints), -1, dtype=np.int64)
+        col[sub] = np.arange(len(sub))
+    else:
+        wq, wp = world
+    idx = {n: i for i, n in enumerate(motion.names)}
+    src_m = np.array([idx[mapping.joints[t]] for t in rig.names])
+    src = src_m if col is None else col[src_m]
+    heads = wp[:, src]
+    tails = _tail_points(motion, mapping, rig, wq, wp, col)
+    rotations = wq[:, src]
+    # rest candidates: OFFSET pose (rotations identity) and frame 0
+    bq, bp = _bind_world(motion)
+    b_tails = _tail_points(motion, mapping, rig, bq[None], bp[None])[0]
+    cand = {"bind": (bp[src_m], b_tails, bq[src_m])}
+    if heads.shape[0]:
+        cand["first_frame"] = (heads[0], tails[0], rotations[0])
+    if rest == "auto":
+        scores = {}
+        for k, (h, t, _) in cand.items():
+            d = t - h
+            d = d / np.maximum(rot.vnorm(d, keepdims=True), 1e-12)
+            scores[k] = _rest_score(d, rig, h)
+        rest_used = min(scores, key=scores.get)
+    else:
+        if rest not in cand:
+            raise ValueError(f"rest must be 'auto', 'first_frame' or 'bind', not {rest!r}")
+        rest_used = rest
+    rh, rt, rq = cand[rest_used]
+    # End bones (head, hands, feet) have arbitrary tails (End Sites, toes, fingers): their
+    # direction is taken rest-aligned, i.e. the rig's rest relation to the parent bone, carried
+    # by the source joint's rotation from its rest: d(t) = S(t) S_rest^-1 e*, with
+    # e* = Q(G p_rig -> p_src) G e_rig.
+    rt = rt.copy()
+    g = _facing_rotation(rh, rig)
+    ri = {n: k for k, n in enumerate(rig.names)}
+    for name in END_JOINTS:
+        j = ri[name]
+        p = int(rig.parents[j])
+        p_src = rt[p] - rh[p]
+        p_rig = rig.tails[p] - rig.heads[p]
+        e_rig = rig.tails[j] - rig.heads[j]
+        e_star = rot.qrot(rot.qbetween(rot.qrot(g, p_rig), p_src), rot.qrot(g, e_rig))
+        length = max(np.linalg.norm(rt[j] - rh[j]), 1e-6)
+        e_star = e_star / np.linalg.norm(e_star) * length
+        rt[j] = rh[j] + e_star
+        delta = rot.qmul(rotations[:, j], rot.qconj(rq[j]))
+        tails[:, j] = heads[:, j] + rot.qrot(delta, e_star)
+    i = {k: rig.names.index(k) for k in rig.names}
+    leg = []
+    for s in ("Left", "Right"):
+        leg.append(np.linalg.norm(rh[i[f"{s}_Shin"]] - rh[i[f"{s}_Thigh"]]) +
+                   np.linalg.norm(rh[i[f"{s}_Foot"]] - rh[i[f"{s}_Shin"]]))
+    allpts = np.concatenate([rh, rt])
+    height = float(np.ptp(allpts[:, 1]))
+    if height < 1e-6:
+        height = float(np.linalg.norm(np.ptp(allpts, axis=0)))
+    return SourceSkeleton(heads, tails, rotations, rh, rt, rq, rest_used, max(height, 1e-6),
+                          float(np.mean(leg)))
+
+
+def _bind_world(motion):
+    """World rotations/positions of the OFFSET pose (identity rotations, OFFSET translations)."""
+    J = len(motion.joints)
+    pos = motion.rest_positions()
+    return rot.qidentity((J,)), pos
+
+
+# --------------------------------------------------------------------------- solving
+_TWIST_SLACK_DEG = 45.0  # how far the direction correction may move a 2-DOF joint's twist
+
+
+def _wrap(x):
+    return rot.wrap_angle(x)  # (x + pi) % (2 pi) - pi
+
+
+def _limit(joint, axis: str, x: np.ndarray) -> np.ndarray:
+    lo, hi = joint.limits.get(axis, (-180.0, 180.0))
+    return np.clip(x, np.radians(lo), np.radians(hi))
+
+
+def _limit_excess(joint, axis: str, x: np.ndarray) -> np.ndarray:
+    lo, hi = joint.limits.get(axis, (-180.0, 180.0))
+    return np.maximum(np.radians(lo) - x, 0.0) + np.maximum(x - np.radians(hi), 0.0)
+
+
+def _best_first_angle(v: np.ndarray, second_axis: str, beta: np.ndarray) -> np.ndarray:
+    """For R = R_second(beta) Rx(alpha), the alpha that brings R*y closest to ``v``."""
+    w = rot.qrot(rot.axis_quat(second_axis, -beta), v)
+    return np.arctan2(w[:, 2], w[:, 1])
+
+
+def _project(P, joint, v_local: np.ndarray, limits_3dof: bool = True) -> np.ndarray:
+    """Euler angles (N,3) in the joint's applied order, restricted to its DOF and limits, with
+    the bone direction corrected towards ``v_local`` (source direction in the rest frame).
+    ``P``: the (N,4) local rotations, or their four component arrays.
+
+    * 3 DOF: exact, or clamped to the joint limits the way Blender's Limit Rotation constraint
+      does (``limits_3dof``).
+    * 'XZ' (X then Z, e.g. neck, hand): both angles set in closed form so the bone points along
+      the source bone, then clamped to the limits (X re-solved after a Z clamp).
+    * 'XY' (X then a twist Y about the rest bone axis, e.g. head, foot): Y is the projected twist
+      (clamped), X the flexion that best matches the direction for that twist.
+    * hinges ('X', or twist 'Y' then flex 'X'): the in-plane flexion angle, clamped, so a knee
+      or an elbow never bends backwards.
+    """
+    order = joint.rotation_order
+    if isinstance(P, tuple):  # its four components: qto_euler's operations on them
+        qn = rot._qnormalize(P)
+        e = np.empty((len(qn[0]), 3))
+        e[:, 0], e[:, 1], e[:, 2] = rot.euler_from_components(*qn, order)
+    else:
+        e = rot.qto_euler(P, order)
+    free = np.array([a in joint.dof for a in order])
+    if len(joint.dof) == 3:
+        if not joint.limits or not limits_3dof:
+            return e
+        # Blender's Limit Rotation decomposes with the bone's order, keeps the equivalent triple
+        # with the smaller sum of |angles|, and clamps: do the same so the pose Blender shows is
+        # the pose computed here
+        alt = _wrap(np.stack([e[:, 0] + np.pi, np.pi - e[:, 1], e[:, 2] + np.pi], axis=-1))
+        e = np.where((rot.rowsum(np.abs(alt)) < rot.rowsum(np.abs(e)))[:, None], alt, e)
+        for k, a in enumerate(order):
+            if a in joint.limits:
+                e[:, k] = _limit(joint, a, e[:, k])
+        return e
+    # of the two equivalent Euler triples keep the one whose locked axes are nearest zero
+    alt = np.stack([e[:, 0] + np.pi, np.pi - e[:, 1], e[:, 2] + np.pi], axis=-1)
+    cost = rot.rowsum(np.abs(_wrap(e[:, ~free])))
+    cost_alt = rot.rowsum(np.abs(_wrap(alt[:, ~free])))
+    e = _wrap(np.where((cost_alt < cost)[:, None], alt, e)) * free
+    pos = {a: order.index(a) for a in order}
+    v_len = rot.vnorm(v_local, keepdims=True)
+    v = v_local / np.maximum(v_len, 1e-12)
+    if joint.dof == "XZ" and pos["X"] < pos["Z"]:
+        a1 = np.arcsin(np.clip(v[:, 2], -1, 1))
+        b1 = np.arctan2(-v[:, 0], v[:, 1])
+
+        def clamped(a_, b_, v_):  # a solution clamped to the limits, and whether it was exact
+            bc = _limit(joint, "Z", b_)
+            ac = a_.copy()
+            moved = np.flatnonzero(bc != b_)
+            if len(moved):
+                ac[moved] = _best_first_angle(v_[moved], "Z", bc[moved])
+            ac = _limit(joint, "X", ac)
+            return ac, bc, (bc == b_) & (ac == a_)
+
+        # the two exact solutions (a, b) and (pi - a, b + pi), clamped; the second is kept where
+        # it points the bone closer to v by more than 1e-9. Where the first was not clamped and
+        # v is a unit vector, the first points along v to rounding (error 1 - O(1e-16), the most
+        # any direction reaches) and stays: the second is needed on the other frames only
+        ax, az, exact1 = clamped(a1, b1, v)
+        h = np.flatnonzero(~(exact1 & (v_len[:, 0] >= 1e-12)))
+        if len(h):
+            vh = v[h]
+            ac2, bc2, _ = clamped(_wrap(np.pi - a1[h]), _wrap(b1[h] + np.pi), vh)
+            ac1, bc1 = ax[h], az[h]
+            err1, err2 = (rot.vdot(rot.qrot(rot.qmul(rot.axis_quat("Z", bc), rot.axis_quat("X", ac)), _Y), vh)
+                          for ac, bc in ((ac1, bc1), (ac2, bc2)))
+            better = err2 > err1 + 1e-9
+            ax[h] = np.where(better, ac2, ac1)
+            az[h] = np.where(better, bc2, bc1)
+        e[:, pos["X"]] = ax
+        e[:, pos["Z"]] = az
+    elif joint.dof == "XY" and pos["X"] < pos["Y"]:
+        # exact direction needs beta = azimuth of v about the rest axis (either sign of alpha);
+        # take the branch nearest the projected twist and move at most TWIST_SLACK from it, so
+        # the bone direction is corrected without spinning the joint
+        beta_p = e[:, pos["Y"]]
+        az = np.arctan2(v[:, 0], v[:, 2])
+        cand = np.stack([az, az + np.pi], -1)
+        dev = _wrap(cand - beta_p[:, None])
+        pick = np.take_along_axis(dev, np.argmin(np.abs(dev), -1)[:, None], -1)[:, 0]
+        tilt = np.sqrt(v[:, 0] ** 2 + v[:, 2] ** 2)
+        slack = np.radians(_TWIST_SLACK_DEG)
+        # full correction up to the slack, fading to none at 90 deg (where the nearest branch
+        # switches sides), so the result stays continuous
+        fade = np.clip((np.pi / 2 - np.abs(pick)) / (np.pi / 2 - slack), 0.0, 1.0)
+        corr = np.where(np.abs(pick) <= slack, pick, pick * fade)
+        # near the rest axis the azimuth is ill-defined and the error small: ramp in from 5 to 25 deg
+        lo_t, hi_t = np.sin(np.radians(5.0)), np.sin(np.radians(25.0))
+        corr *= np.clip((tilt - lo_t) / (hi_t - lo_t), 0.0, 1.0)
+        beta = _limit(joint, "Y", beta_p + corr)
+        e[:, pos["Y"]] = beta
+        e[:, pos["X"]] = _limit(joint, "X", _best_first_angle(v, "Y", beta))
+    elif "X" in joint.dof and (joint.dof == "X" or joint.dof == "YX"):
+        ix = pos["X"]
+        flex = np.arctan2(v[:, 2], v[:, 1])
+        lo, hi = joint.limits.get("X", (-180.0, 180.0))
+        if lo >= 0.0 and hi > 90.0:
+            # one-way hinge: past straight maps to straight, a wrap near -180 (fully folded)
+            # to the upper limit
+            flex = np.where(flex < -np.pi / 2, np.radians(hi), flex)
+        e[:, ix] = np.clip(flex, np.radians(lo), np.radians(hi))
+        if "Y" in joint.dof:
+            e[:, pos["Y"]] = _limit(joint, "Y", e[:, pos["Y"]])
+    else:
+        for a in joint.dof:
+            e[:, pos[a]] = _limit(joint, a, e[:, pos[a]])
+    return e
+
+
+def _to_xyz(e: np.ndarray, order: str) -> np.ndarray:
+    """Applied-order triple -> (x, y, z) components (Blender rotation_euler layout)."""
+    out = np.empty_like(e)
+    for k, a in enumerate(order):
+        out[..., "XYZ".index(a)] = e[..., k]
+    return out
+
+
+class _Solver:
+    """Top-down DOF-constrained solve of world frames onto the rig (vectorized over frames)."""
+
+    def __init__(self, rig: Rig):
+        self.rig = rig
+        self.rest_q = rot.qfrom_matrix(rig.rest_frames)  # (16,4)
+        J = len(rig.names)
+        # C_j = R_parent_rest^-1 R_rest (constant part of the parent->child chain)
+        self.c = np.array([rot.qmul(rot.qconj(self.rest_q[p]), self.rest_q[j]) if p >= 0
+                           else self.rest_q[j] for j, p in enumerate(rig.parents)])
+        self.local_offsets = np.zeros((J, 3))  # head offset in the parent's bone frame
+        for j, p in enumerate(rig.parents):
+            if p >= 0:
+                self.local_offsets[j] = rot.qrot(rot.qconj(self.rest_q[p]), rig.heads[j] - rig.heads[p])
+
+    def parent_frame(self, j: int, w_parent: np.ndarray | None) -> np.ndarray:
+        """World frame of joint j at zero pose rotation: ``W_parent C_j`` (or its rest frame)."""
+        if w_parent is None:
+            return self.rest_q[j]
+        return rot.qmul(w_parent, self.c[j])
+
+    def local_from_world(self, j: int, w_parent: np.ndarray | None, w: np.ndarray) -> np.ndarray:
+        if w_parent is None:
+            return rot.qmul(rot.qconj(self.rest_q[j]), w)
+        return rot.qmul(rot.qconj(self.c[j]), rot.qmul(rot.qconj(w_parent), w))
+
+    def world_from_local(self, j: int, w_parent: np.ndarray | None, p: np.ndarray) -> np.ndarray:
+        if w_parent is None:
+            return rot.qmul(self.rest_q[j], p)
+        return rot.qmul(rot.qmul(w_parent, self.c[j]), p)
+
+    def solve_joint(self, j: int, w_parent, w_des: np.ndarray, d_des: np.ndarray,
+                    limits_3dof: bool = True):
+        """-> (euler (N,3) applied order, local quat, world quat) for joint j."""
+        joint = self.rig.joints[j]
+        pf = self.parent_frame(j, w_parent)
+        pf_inv = rot.qconj(pf)
+        P = self.local_from_world(j, w_parent, w_des)
+        v_local = rot.qrot(pf_inv, d_des)
+        e = _project(P, joint, v_local, limits_3dof)
+        q = rot.qfrom_euler(e, joint.rotation_order)
+        return e, q, rot.qmul(pf, q)
+
+    def solve_joint_components(self, j: int, w_parent_c, w_des: np.ndarray, d_des: np.ndarray,
+                               limits_3dof: bool = True):
+        """:meth:`solve_joint` with the quaternion products on component tuples (the parent's
+        world frame comes and the joint's goes as a tuple too); same values.
+        -> (euler, local quat, world quat (N,4), world quat components)."""
+        joint = self.rig.joints[j]
+        if w_parent_c is None:
+            pf = tuple(self.rest_q[j][k] for k in range(4))
+        else:
+            pf = rot._qmul(w_parent_c, tuple(self.c[j][k] for k in range(4)))
+        pf_inv = (pf[0], -pf[1], -pf[2], -pf[3])
+        # P = local_from_world(j, w_parent, w_des), in its association
+        if w_parent_c is None:
+            r = self.rest_q[j]
+            P = rot._qmul((r[0], -r[1], -r[2], -r[3]), rot._comps(w_des))
+        else:
+            c = self.c[j]
+            wp = w_parent_c
+            P = rot._qmul((c[0], -c[1], -c[2], -c[3]),
+                          rot._qmul((wp[0], -wp[1], -wp[2], -wp[3]), rot._comps(w_des)))
+        # qrot(pf_inv, d) = d + w t + u x t, t = 2 u x d
+        d = rot._comps(d_des)
+        u = pf_inv[1:]
+        t = tuple(2.0 * c for c in rot._cross(u, d))
+        ut = rot._cross(u, t)
+        v_local = np.stack([d[k] + pf_inv[0] * t[k] + ut[k] for k in range(3)], axis=-1)
+        e = _project(P, joint, v_local, limits_3dof)
+        q_c = rot.qfrom_euler_components(e, joint.rotation_order)  # = _comps(qfrom_euler(e))
+        w_c = rot._qmul(pf, q_c)
+        return e, np.stack(q_c, axis=-1), np.stack(w_c, axis=-1), w_c
+
+    def fk(self, root_pos: np.ndarray, world_q: np.ndarray, parts=None) -> tuple[np.ndarray, np.ndarray]:
+        """Heads and tails (F,16,3) from root positions and world bone frames. ``parts``: the
+        :meth:`fk_parts` of these ``world_q``, when the caller has them (a root-only change)."""
+        offs, rotated = parts if parts is not None else self.fk_parts(world_q)
+        parents = self.rig.parents
+        root_c = np.asarray(root_pos, float)
+        heads = np.empty((3, len(parents), rotated[0].shape[1]))
+        k = 0
+        for j, p in enumerate(parents):
+            if p < 0:
+                heads[:, j] = root_c.T
+            else:
+                for a in range(3):
+                    heads[a, j] = heads[a, p] + offs[a][k]
+                k += 1
+        # (F, J, 3) in one interleaving copy each
+        tails = np.stack([(heads[a] + rotated[a]).T for a in range(3)], axis=-1)
+        return np.stack([heads[a].T for a in range(3)], axis=-1), tails
+
+    def _chain_down(self, j) -> list[int]:
+        """The non-root joints from the root down to ``j`` (``j`` last)."""
+        parents, chain, k = self.rig.parents, [], int(j)
+        while parents[k] >= 0:
+            chain.append(k)
+            k = int(parents[k])
+        return chain[::-1]
+
+    def fk_heights(self, root_pos: np.ndarray, parts, joints) -> tuple[np.ndarray, np.ndarray]:
+        """The Y components of :meth:`fk`'s heads and tails of ``joints`` only, (F, n) each: the
+        same sums in the same order (the root, then each ancestor's offset down the chain)."""
+        offs, rotated = parts
+        parents = self.rig.parents
+        row = np.cumsum(parents >= 0) - 1  # joint -> its row in offs (children only)
+        root_y = np.asarray(root_pos, float)[:, 1]
+        hy, ty = [], []
+        for j in joints:
+            h = root_y
+            for c in self._chain_down(j):
+                h = h + offs[1][row[c]]
+            hy.append(h)
+            ty.append(h + rotated[1][int(j)])
+        return np.stack(hy, axis=-1), np.stack(ty, axis=-1)
+
+    def fk_points(self, root_pos: np.ndarray, parts, joints) -> tuple[dict, dict]:
+        """:meth:`fk`'s heads and tails of ``joints`` only, as {joint: (F, 3)}: the same sums in
+        the same order as fk (the root, then each ancestor's offset down the chain)."""
+        offs, rotated = parts
+        parents = self.rig.parents
+        row = np.cumsum(parents >= 0) - 1  # joint -> its row in offs (children only)
+        root_c = np.asarray(root_pos, float)
+        heads, tails = {}, {}
+        for j in joints:
+            h = [root_c[:, a] for a in range(3)]
+            for c in self._chain_down(j):
+                h = [h[a] + offs[a][row[c]] for a in range(3)]
+            heads[int(j)] = np.stack(h, axis=-1)
+            tails[int(j)] = np.stack([h[a] + rotated[a][int(j)] for a in range(3)], axis=-1)
+        return heads, tails
+
+    def fk_parts(self, world_q: np.ndarray, components=None):
+        """The root-independent part of :meth:`fk`: parent-rotated head offsets and rotated bone
+        vectors, component-major (the same products as qrot on (F, J, 4), element for element).
+        ``components``: the same frames as (4, J, F), when the caller has them that way."""
+        parents = self.rig.parents
+        child = np.flatnonzero(parents >= 0)
+        q = components if components is not None else \
+            np.ascontiguousarray(np.asarray(world_q, float).transpose(2, 1, 0))  # (4, J, F)
+        off = self.local_offsets[child]
+        offs = rot._qrot(tuple(q[k][parents[child]] for k in range(4)),
+                         tuple(off[:, k:k + 1] for k in range(3)))  # 3 x (C, F)
+        rotated = rot._qrot_y(tuple(q[k] for k in range(4)), self.rig.lengths[:, None])  # (0, L, 0)
+        return offs, rotated
+
+    def fk_parts_update(self, parts, world_q: np.ndarray, changed):
+        """:meth:`fk_parts` of ``world_q`` from the parts of frames that differ only at the
+        ``changed`` joints: recomputes just their rows (the same products, element for element)."""
+        offs, rotated = parts
+        parents = self.rig.parents
+        child = np.flatnonzero(parents >= 0)
+        changed = np.array(sorted(set(int(j) for j in changed)))
+        rows = np.flatnonzero(np.isin(parents[child], changed))  # offsets rotated by a changed joint
+        q = np.asarray(world_q, float)
+        offs = tuple(a.copy() for a in offs)
+        rotated = tuple(a.copy() for a in rotated)
+        if len(rows):
+            qp = np.ascontiguousarray(q[:, parents[child[rows]]].transpose(2, 1, 0))  # (4, n, F)
+            off = self.local_offsets[child[rows]]
+            new = rot._qrot(tuple(qp[k] for k in range(4)), tuple(off[:, k:k + 1] for k in range(3)))
+            for a in range(3):
+                offs[a][rows] = new[a]
+        qc = np.ascontiguousarray(q[:, changed].transpose(2, 1, 0))
+        new = rot._qrot_y(tuple(qc[k] for k in range(4)), self.rig.lengths[changed][:, None])
+        for a in range(3):
+            rotated[a][changed] = new[a]
+        return offs, rotated
+
+
+
+def _bend_weight(a: np.ndarray, b: np.ndarray, full_deg: float = 15.0) -> np.ndarray:
+    s = rot.vnorm(rot.cross(a, b))
+    return np.clip(s / np.sin(np.radians(full_deg)), 0.0, 1.0)
+
+
+def _plane_normal(a: np.ndarray, b: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """Unit ``a x b`` (hinge axis of a bend from a towards b), blended into ``fallback`` (made
+    perpendicular to a) when a and b are nearly parallel."""
+    n = rot.cross(a, b)
+    n_hat = n / np.maximum(rot.vnorm(n, keepdims=True), 1e-12)
+    fb = fallback - a * rot.vdot(fallback, a, keepdims=True)
+    fb = fb / np.maximum(rot.vnorm(fb, keepdims=True), 1e-12)
+    w = _bend_weight(a, b)[:, None]
+    x = w * n_hat + (1 - w) * fb
+    bad = rot.vnorm(x) < 1e-6
+    x[bad] = fb[bad]
+    return x / np.maximum(rot.vnorm(x, keepdims=True), 1e-12)
+
+
+def reference_frames(src: SourceSkeleton, rig: Rig = RIG) -> np.ndarray:
+    """(F,16,4) rest-aligned source frames ``S(t) * A`` (see step 3 of the module docstring):
+    what each rig bone's world frame would be if the rig had every DOF of the source."""
+    ref_c = _reference_components(src, rig)
+    if src._ref_cache[1] is None:  # the stacked array, built when first asked for (metrics)
+        ref = np.stack(ref_c, axis=-1)
+        ref.flags.writeable = False  # shared by every caller
+        src._ref_cache = (rig, ref, ref_c)
+    return src._ref_cache[1]
+
+
+def _reference_components(src: SourceSkeleton, rig: Rig) -> tuple:
+    """:func:`reference_frames` as its four (F,16) components (what the solve reads), cached on
+    ``src`` per rig."""
+    cached = src._ref_cache
+    if cached is not None and cached[0] is rig:
+        return cached[2]
+    g = _facing_rotation(src.rest_heads, rig)
+    rest_q = rot.qfrom_matrix(rig.rest_frames)
+    tgt_dir = rig.tails - rig.heads
+    rest_dir = src.rest_tails - src.rest_heads
+    q_align = rot.qbetween(rot.qrot(g, tgt_dir), rest_dir)  # (16,4)
+    A = rot.qmul(rot.qconj(src.rest_rotations), rot.qmul(q_align, rot.qmul(g, rest_q)))
+    # component-major product (rotations._qmul: the same values as rot.qmul(src.rotations, A))
+    ref_c = rot._qmul(rot._comps(src.rotations), tuple(A[:, k] for k in range(4)))
+    src._ref_cache = (rig, None, ref_c)
+    return ref_c
+
+
+def _desired_frames(src: SourceSkeleton, rig: Rig, solver: _Solver) -> np.ndarray:
+    """(16,F,4) desired world bone frames, joint-major (directions exact, twist from the rules
+    above)."""
+    names = rig.names
+    i = {n: k for k, n in enumerate(names)}
+    d_src = src.directions  # (F,16,3)
+    w_ref_c = _reference_components(src, rig)  # reference_frames(), as components
+    # swing the reference onto the exact direction (component-major, same values as
+    # qmul(qbetween(qrot(w_ref, Y), d_src), w_ref))
+    y_ref = rot._qrot_y(w_ref_c, 1.0)
+    w_des = np.stack([c.T for c in rot._qmul(rot._qbetween(y_ref, rot._comps(d_src)), w_ref_c)], axis=-1)
+    # twist rules
+    h = src.heads
+    hip_lat = h[:, i["Left_Thigh"]] - h[:, i["Right_Thigh"]]
+    sh_lat = h[:, i["Left_Shoulder"]] - h[:, i["Right_Shoulder"]]
+    for name, lat in (("Hip", hip_lat), ("Trunk_comp", sh_lat)):
+        k = i[name]
+        x_rest = rig.rest_frames[k][:, 0]  # (1,0,0) for both
+        # lateral hint expressed so that the rig's rest X maps onto it
+        w_des[k] = _frame_quat(d_src[:, k], lat * np.sign(x_rest[0] or 1.0))
+    for upper, lower in _HINGE_PARENT.items():
+        ku, kl = i[upper], i[lower]
+        u, f = d_src[:, ku], d_src[:, kl]
+        x_ref = rot.qrot(w_des[ku], _X)
+        hint = _plane_normal(u, f, x_ref)
+        if upper.endswith("Thigh"):
+            # a straight leg takes its twist from the plane of shin and foot (toe direction)
+            foot = d_src[:, i[lower.replace("Shin", "Foot")]]
+            foot_n = _plane_normal(foot, f, x_ref)
+            w_knee = _bend_weight(u, f)
+            hint = w_knee[:, None] * hint + (1 - w_knee[:, None]) * foot_n
+        w_des[ku] = _frame_quat(u, hint)
+    return w_des
+
+
+def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
+             rig: Rig = RIG) -> RetargetResult:
+    """Retarget ``motion`` (a parsed :class:`~voice_anim.motion.bvh.Motion`) onto ``rig``."""
+    opts = options or RetargetOptions()
+    warnings: list[str] = list(motion.warnings)
+    m = bvh_mod.normalize(motion, units=opts.units, up=opts.up)
+    if opts.fps:
+        m = m.resample(opts.fps)
+    if m.n_frames == 0:
+        raise bvh_mod.BVHError("the clip has no frames to retarget", motion.path)
+    mp = resolve_mapping(m, mapping)
+    world = m.world_transforms_of(_source_joints_read(m, mp, rig))
+    src = source_skeleton(m, mp, rig, opts.rest, world)
+    solver = _Solver(rig)
+    F, J = src.heads.shape[0], len(rig.names)
+    scale = (rig.lengths[rig.index("Left_Thigh")] + rig.lengths[rig.index("Left_Shin")]) / max(src.leg_length, 1e-9)
+
+    # the top-down solve on joint-major (J, F, .) arrays: each joint's frames are contiguous
+    w_des_jm = _desired_frames(src, rig, solver)
+    d_src = src.directions
+    d_src_jm = np.ascontiguousarray(d_src.transpose(1, 0, 2))
+    euler_jm = np.zeros((J, F, 3))
+    local_jm = np.empty((J, F, 4))
+    world_jm = np.empty((J, F, 4))
+    world_c: dict[int, tuple] = {}
+    for j, p in enumerate(rig.parents):
+        e, q, w, world_c[j] = solver.solve_joint_components(
+            j, None if p < 0 else world_c[int(p)], w_des_jm[j], d_src_jm[j], opts.limits)
+        euler_jm[j], local_jm[j], world_jm[j] = e, q, w
+    euler_app = np.ascontiguousarray(euler_jm.transpose(1, 0, 2))
+    local_q = np.ascontiguousarray(local_jm.transpose(1, 0, 2))
+    world_q = np.ascontiguousarray(world_jm.transpose(1, 0, 2))
+
+    # root translation, scaled; ground alignment after contacts are known
+    hip_src = src.heads[:, rig.index("Hip")]
+    root = hip_src * scale
+    world_cm = np.empty((4, J, F))  # the solve's world frames, component-major
+    for j, w_c in world_c.items():
+        for k in range(4):
+            world_cm[k, j] = w_c[k]
+    fk_parts = solver.fk_parts(world_q, world_cm)
+
+    # contacts on the source ankles
+    feet = [rig.index("Left_Foot"), rig.index("Right_Foot")]
+    contacts = contacts_mod.detect_contacts(src.heads[:, feet], m.frame_time, src.body_height)
+    ankle_rest = rig.heads[feet, 1]  # rest ankle heights
+    toe_rest = rig.tails[feet, 1]
+    if opts.ground:
+        feet_y, toes_y = solver.fk_heights(root, fk_parts, feet)  # = fk's heads/tails [:, feet, 1]
+        sole = np.minimum(feet_y - ankle_rest, toes_y - toe_rest)  # (F,2)
+        if contacts.any():
+            offset = -float(np.percentile(sole[contacts], 20))
+        else:
+            offset = -float(np.percentile(sole.min(axis=1), 5))
+        root = root + np.array([0.0, offset, 0.0])
+    if opts.ik_legs:  # the leg IK reads the thigh and foot heads and the foot tails only
+        ik_joints = [rig.index(f"{s}_{n}") for s in ("Left", "Right") for n in ("Thigh", "Foot")]
+        world_q, euler_app, local_q = _leg_ik(solver, rig, root, world_q, euler_app, local_q,
+                                              *solver.fk_points(root, fk_parts, ik_joints),
+                                              contacts, m.frame_time, opts)
+        legs = [rig.index(f"{s}_{n}") for s in ("Left", "Right") for n in ("Thigh", "Shin", "Foot")]
+        fk_parts = solver.fk_parts_update(fk_parts, world_q, legs)
+        if opts.ground:  # the hip lift needs only the feet: their heights, then one full FK
+            root = _lift_root(solver, rig, root, fk_parts, m.frame_time)
+    heads, tails = solver.fk(root, world_q, fk_parts)
+    if opts.ik_arms:
+        world_q, euler_app, local_q = _arm_ik(solver, rig, root, world_q, euler_app, local_q, heads,
+                                              src, scale)
+        heads, tails = solver.fk(root, world_q)
+
+    # continuity
+    local_q = rot.qcontinuous(local_q, axis=0)
+    euler_xyz = np.empty_like(euler_app)
+    groups: dict[tuple, list[int]] = {}  # joints alike for unwrap_euler: one call per group
+    for j, joint in enumerate(rig.joints):
+        groups.setdefault((joint.rotation_order, len(joint.dof) == 3), []).append(j)
+    for (order, alternatives), idx in groups.items():
+        e = rot.unwrap_euler(euler_app[:, idx], order, alternatives=alternatives)
+        euler_xyz[:, idx] = _to_xyz(e, order)
+
+    res = RetargetResult(tuple(rig.names), float(m.frame_time), local_q, euler_xyz, root, heads,
+                         contacts, mp, {}, warnings, world_q, tails, motion.path, src.rest_used,
+                         float(scale))
+    if opts.compute_metrics:
+        from .metrics import evaluate
+        res.metrics = evaluate(m, res, mp, source=src)
+    return res
+
+
+def _lift_root(solver, rig, root, fk_parts, frame_time):
+    """Raise the hips where a foot still goes below the floor after IK (a straight leg cannot
+    lift its own foot). The lift is a running max then a moving average over ~0.2 s, which never
+    falls below the needed lift, so the hips rise smoothly. Returns the new root positions
+    (``root`` itself when no lift is needed); ``fk_parts``: the solver's fk_parts of the frames."""
+    feet = [rig.index("Left_Foot"), rig.index("Right_Foot")]
+    feet_y, toes_y = solver.fk_heights(root, fk_parts, feet)
+    sole = np.minimum(feet_y - rig.heads[feet, 1], toes_y - rig.tails[feet, 1])
+    need = np.maximum(0.0, -sole.min(axis=1))
+    if not np.any(need > 1e-4):
+        return root
+    w = max(1, int(round(0.1 / frame_time)))
+    padded = np.pad(need, w, mode="edge")
+    win = np.lib.stride_tricks.sliding_window_view(padded, 2 * w + 1)
+    mx = win.max(axis=1)
+    padded = np.pad(mx, w, mode="edge")
+    lift = np.lib.stride_tricks.sliding_window_view(padded, 2 * w + 1).mean(axis=1)
+    root = root.copy()
+    root[:, 1] += lift
+    return root
+
+
+def _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads, tails, contacts, frame_time, opts):
+    """CCD on both legs; ``heads``/``tails``: {joint: (F, 3)} of the thighs and feet at least."""
+    F = world_q.shape[0]
+    fps = 1.0 / frame_time
+    blend = max(1, int(round(opts.blend_seconds * fps)))
+    for side_i, side in enumerate(("Left", "Right")):
+        kt, ks, kf = (rig.index(f"{side}_{n}") for n in ("Thigh", "Shin", "Foot"))
+        ankle = heads[kf].copy()
+        goal = ankle.copy()
+        if opts.foot_lock:
+            w, run = contacts_mod.lock_weights(contacts[:, side_i], blend)
+            runs = contacts_mod.contact_runs(contacts[:, side_i])
+            if runs:
+                locks = np.array([ankle[s:e].mean(axis=0) for s, e in runs])
+                locks[:, 1] = np.maximum(locks[:, 1], rig.heads[kf, 1])  # stand on the floor
+                target = locks[np.maximum(run, 0)]
+                goal = np.where((run >= 0)[:, None], ankle + w[:, None] * (target - ankle), ankle)
+        # floor: ankle and toe never below their rest heights over y = 0
+        toe = tails[kf]
+        lift = np.maximum.reduce([np.zeros(F), rig.heads[kf, 1] - goal[:, 1],
+                                  rig.tails[kf, 1] - (toe[:, 1] + goal[:, 1] - ankle[:, 1])])
+        goal[:, 1] += lift
+        active = rot.vnorm(goal - ankle) > 1e-6
+        if not np.any(active):
+            continue
+        n_active = int(active.sum())
+        if n_active == F:  # every frame: plain slices instead of boolean gathers (same values)
+            active = slice(None)
+        wt = world_q[active, kt]
+        theta = euler_app[active, ks, rig.joints[ks].rotation_order.index("X")]
+        lo, hi = rig.joints[ks].limits.get("X", (0.0, 155.0))
+        # the hip frame is fixed during the leg IK: W_hip C_thigh once, for every clamp step
+        pf = solver.parent_frame(kt, world_q[active, rig.parents[kt]])
+        pf_inv = rot.qconj(pf)
+
+        def clamp(w, _j=kt):
+            e = _project(rot.qmul(pf_inv, w), rig.joints[_j], None, True)
+            return rot.qmul(pf, rot.qfrom_euler(e, rig.joints[_j].rotation_order))
+
+        clamp_c = _clamp_3dof_components(rig.joints[kt], world_q[active, rig.parents[kt]],
+                                         solver.c[kt], pf) if opts.limits else None
+
+        w_new, th_new = ik_mod.ccd_two_bone(heads[kt][active], wt, solver.c[ks], theta,
+                                            rig.lengths[kt], rig.lengths[ks], goal[active],
+                                            limits=(np.radians(lo), np.radians(hi)),
+                                            clamp_upper=clamp if opts.limits and clamp_c is None else None,
+                                            clamp_upper_components=clamp_c)
+        foot_world = np.ascontiguousarray(world_q[active, kf])  # keep the foot's world orientation
+        # thigh (3 DOF): exact
+        P = solver.local_from_world(kt, world_q[active, rig.parents[kt]], w_new)
+        e = _project(P, rig.joints[kt], None, opts.limits)  # 3 DOF: limits only
+        euler_app[active, kt] = e
+        q_t = rot.qfrom_euler(e, rig.joints[kt].rotation_order)
+        w_t = rot.qmul(pf, q_t)
+        local_q[active, kt] = q_t
+        world_q[active, kt] = w_t
+        # shin: hinge only
+        es = np.zeros((n_active, 3))
+        es[:, rig.joints[ks].rotation_order.index("X")] = th_new
+        euler_app[active, ks] = es
+        q_s = rot.qfrom_euler(es, rig.joints[ks].rotation_order)
+        w_s = solver.world_from_local(ks, w_t, q_s)
+        local_q[active, ks] = q_s
+        world_q[active, ks] = w_s
+        # foot: re-solve to the old world frame
+        d = rot.qrot(foot_world, _Y)
+        e, q, wq, _ = solver.solve_joint_components(kf, rot._comps(w_s), foot_world, d)  # = solve_joint
+        euler_app[active, kf], local_q[active, kf], world_q[active, kf] = e, q, wq
+    return world_q, euler_app, local_q
+
+
+def _clamp_3dof_components(joint, w_parent: np.ndarray, c: np.ndarray, pf: np.ndarray):
+    """The leg IK's thigh clamp ``W -> pf * Q(limited euler(pf^-1 W))`` on component tuples (see
+    ik.ccd_two_bone), the same operations as ``_project(..., limits_3dof=True)`` for a 3-DOF
+    joint with limits; None for any other joint (the caller then uses the array version)."""
+    if len(joint.dof) != 3 or not joint.limits:
+        return None
+    order = joint.rotation_order
+    pf_c = ik_mod._comps(pf)  # pf = W_parent C, as world_from_local computes it
+    wp_inv_c = ik_mod._comps(rot.qconj(w_parent))
+    c_inv = tuple(rot.qconj(c)[k] for k in range(4))
+    bounds = [(k, np.radians(joint.limits[a][0]), np.radians(joint.limits[a][1]))
+              for k, a in enumerate(order) if a in joint.limits]
+
+    def clamp(w):
+        # local_from_world: C^-1 (W_parent^-1 W), in that association
+        P = ik_mod._qnormalize(ik_mod._qmul(c_inv, ik_mod._qmul(wp_inv_c, w)))
+        e = list(rot.euler_from_components(*P, order))
+        alt = [_wrap(e[0] + np.pi), _wrap(np.pi - e[1]), _wrap(e[2] + np.pi)]
+        pick = _abs_sum(alt) < _abs_sum(e)  # (|a0| + |a1|) + |a2|, the same sums
+        e = [np.where(pick, a_, e_) for a_, e_ in zip(alt, e)]
+        for k, lo, hi in bounds:
+            e[k] = np.clip(e[k], lo, hi)
+        # qfrom_euler: the first axis quaternion, then the others multiplied on the left
+        half = 0.5 * e[0]
+        q = [np.zeros_like(half)] * 4
+        q[0] = np.cos(half)
+        q[1 + "XYZ".index(order[0])] = np.sin(half)
+        for i in range(1, 3):
+            q = list(_qmul_axis_left(q, order[i], e[i]))
+        return ik_mod._qmul(pf_c, tuple(q))
+
+    return clamp
+
+
+def _abs_sum(v):
+    """``(|v0| + |v1|) + |v2|`` (in place on fresh arrays)."""
+    out = np.abs(v[0])
+    t = np.abs(v[1])
+    out += t
+    np.abs(v[2], out=t)
+    out += t
+    return out
+
+
+def _qmul_axis_left(q, axis: str, angle):
+    """``axis_quat(axis, angle) * q`` on components (rotations.qmul_axis(left=True))."""
+    half = 0.5 * np.asarray(angle, float)
+    c, s = np.cos(half), np.sin(half)
+    k = "XYZ".index(axis)
+    w = q[0]
+    v = q[1:]
+    qk, q1, q2 = v[k], v[(k + 1) % 3], v[(k + 2) % 3]
+    out = [None] * 4
+    r0, t = w * c, qk * s
+    if rot._same_arrays(r0, t):
+        try:  # the same products and sums, in place
+            r0 -= t
+            out[0] = r0
+            r = qk * c
+            np.multiply(w, s, out=t)
+            r += t
+            out[1 + k] = r
+            r = q1 * c
+            np.multiply(q2, s, out=t)
+            r -= t
+            out[1 + (k + 1) % 3] = r
+            r = q2 * c
+            np.multiply(q1, s, out=t)
+            r += t
+            out[1 + (k + 2) % 3] = r
+            return tuple(out)
+        except ValueError:
+            pass
+    out[0] = w * c - qk * s
+    out[1 + k] = qk * c + w * s
+    out[1 + (k + 1) % 3] = q1 * c - q2 * s
+    out[1 + (k + 2) % 3] = q2 * c + q1 * s
+    return tuple(out)
+
+
+def _arm_ik(solver, rig, root, world_q, euler_app, local_q, heads, src, scale):
+    """Pull each wrist onto the source wrist, relative to the shoulder and scaled."""
+    for side in ("Left", "Right"):
+        ku, kf, kh = (rig.index(f"{side}_{n}") for n in ("Shoulder", "Forearm", "Hand"))
+        arm_src = src.heads[:, kh] - src.heads[:, ku]
+        src_len = np.linalg.norm(src.rest_heads[kf] - src.rest_heads[ku]) + \
+            np.linalg.norm(src.rest_heads[kh] - src.rest_heads[kf])
+        tgt_len = rig.lengths[ku] + rig.lengths[kf]
+        goal = heads[:, ku] + arm_src * (tgt_len / max(src_len, 1e-9))
+        order = rig.joints[kf].rotation_order
+        theta = euler_app[:, kf, order.index("X")]
+        twist = euler_app[:, kf, order.index("Y")]
+        # IK on the hinge with the forearm twist kept: C includes nothing of the twist since
+        # Rx(theta) Ry(twist) leaves the bone direction to theta alone
+        lo, hi = rig.joints[kf].limits.get("X", (0.0, 155.0))
+        w_new, th_new = ik_mod.ccd_two_bone(heads[:, ku], world_q[:, ku], solver.c[kf], theta,
+                                            rig.lengths[ku], rig.lengths[kf], goal,
+                                            limits=(np.radians(lo), np.radians(hi)))
+        hand_world = world_q[:, kh]
+        p = world_q[:, rig.parents[ku]]
+        P = solver.local_from_world(ku, p, w_new)
+        e = rot.qto_euler(P, rig.joints[ku].rotation_order)
+        euler_app[:, ku] = e
+        local_q[:, ku] = rot.qfrom_euler(e, rig.joints[ku].rotation_order)
+        world_q[:, ku] = solver.world_from_local(ku, p, local_q[:, ku])
+        ef = np.zeros_like(euler_app[:, kf])
+        ef[:, order.index("X")] = th_new
+        ef[:, order.index("Y")] = twist
+        euler_app[:, kf] = ef
+        local_q[:, kf] = rot.qfrom_euler(ef, order)
+        world_q[:, kf] = solver.world_from_local(kf, world_q[:, ku], local_q[:, kf])
+        d = rot.qrot(hand_world, _Y)
+        e, q, wq = solver.solve_joint(kh, world_q[:, kf], hand_world, d)
+        euler_app[:, kh], local_q[:, kh], world_q[:, kh] = e, q, wq
+    return world_q, euler_app, local_q
+
+
+# --------------------------------------------------------------------------- output
+def result_to_motion(result: RetargetResult, rig: Rig = RIG, *, rotation_channels: str = "ZXY") -> "bvh_mod.Motion":
+    """The 16-joint rig Motion (Y-up, metres, exact joint names) for :func:`bvh.write_bvh`.
+
+    A BVH local rotation is expressed in world-aligned rest axes, so each joint's BVH rotation
+    is the pose rotation conjugated by its rest frame: ``L = R_rest P R_rest^-1``."""
+    # conjugation by a unit quaternion keeps w and rotates the vector part: (P_w, R_rest P_v)
+    m = rot.qto_matrix(rot.qfrom_matrix(rig.rest_frames))  # (16,3,3)
+    pq = np.asarray(result.local_quaternions, float)
+    pw, px, py, pz = (np.ascontiguousarray(pq[..., k]) for k in range(4))  # (F, 16) each
+    lq = [pw]
+    for a in range(3):
+        v = m[:, a, 0] * px
+        v += m[:, a, 1] * py
+        v += m[:, a, 2] * pz
+        lq.append(v)
+    lq = tuple(lq)  # the components of the BVH local quaternions (from_arrays takes them so)
+    end_sites = []
+    has_child = set(int(p) for p in rig.parents if p >= 0)
+    for j in range(len(rig.names)):
+        end_sites.append(None if j in has_child else rig.tails[j] - rig.heads[j])
+    path = None
+    if result.source_path:
+        path = os.path.splitext(os.path.basename(result.source_path))[0] + ".bvh"
+    return bvh_mod.Motion.from_arrays(rig.names, rig.parents, rig.offsets, lq,
+                                      result.root_translation, result.frame_time,
+                                      end_sites=end_sites, rotation_channels=rotation_channels,
+                                      path=path, meta={"normalized": True, "unit_scale": 1.0,
+                                                       "up": "Y", "source_units": "m"})

@@ -74,7 +74,7 @@ def contact_runs(mask: np.ndarray) -> list[tuple[int, int]]:
     d = np.diff(m.astype(np.int8))
     starts = np.flatnonzero(d == 1)
     ends = np.flatnonzero(d == -1)
-    return list(zip(starts.tolist(), ends.tolist()))
+    return list(zip(starts.tolist(), ends.tolist(), strict=True))
 
 
 def lock_weights(mask: np.ndarray, blend_frames: int) -> tuple[np.ndarray, np.ndarray]:

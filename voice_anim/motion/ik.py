@@ -16,13 +16,30 @@ from __future__ import annotations
 import numpy as np
 
 from . import rotations as rot
-from .rotations import (_comps, _cross, _qaxis, _qbetween, _qmul, _qmul_axis_x,  # noqa: F401
-                        _qnormalize, _qrot, _qrot_x, _qrot_y, _vadd, _vadd_scaled, _vdot, _vnorm, _vsub)
+
+# the component-major operations of rotations (tuples of contiguous arrays, the same values as
+# its array functions): the IK loop runs on them
+from .rotations import (
+    _comps,
+    _cross,
+    _qbetween,
+    _qmul,
+    _qmul_axis_x,
+    _qnormalize,
+    _qrot_x,
+    _qrot_y,
+    _unit,
+    _vadd,
+    _vdot,
+    _vnorm,
+    _vsub,
+)
 
 __all__ = ["ccd_two_bone", "two_bone_end"]
 
 _Y = np.array([0.0, 1.0, 0.0])
 _X = np.array([1.0, 0.0, 0.0])
+_HINGE_LIMITS = (0.0, np.radians(155.0))  # radians; rig.py's knee/elbow flexion range
 
 
 def two_bone_end(root, w_upper, c_quat, theta, len_upper, len_lower):
@@ -34,7 +51,7 @@ def two_bone_end(root, w_upper, c_quat, theta, len_upper, len_lower):
 
 
 def ccd_two_bone(root, w_upper, c_quat, theta, len_upper, len_lower, goal,
-                 limits=(0.0, np.radians(155.0)), iterations: int = 10, tol: float = 1e-4,
+                 limits=_HINGE_LIMITS, iterations: int = 10, tol: float = 1e-4,
                  clamp_upper=None, clamp_upper_components=None):
     """Solve for (w_upper (N,4), theta (N,)) so the chain end reaches ``goal`` (N,3).
 
@@ -53,7 +70,7 @@ def ccd_two_bone(root, w_upper, c_quat, theta, len_upper, len_lower, goal,
     G = _comps(np.asarray(goal, float))
     lo, hi = limits
     goal_root = _vsub(G, R)
-    goal_dir = rot._unit(goal_root)  # what qbetween makes of it, every iteration alike
+    goal_dir = _unit(goal_root)  # what qbetween makes of it, every iteration alike
     y_up = float(len_upper)  # the bone vectors (0, L, 0), as two_bone_end has them
     y_low = float(len_lower)
 
@@ -76,7 +93,7 @@ def ccd_two_bone(root, w_upper, c_quat, theta, len_upper, len_lower, goal,
         du, dg = _vdot(u, axis), _vdot(g, axis)
         # u - axis (u . axis), g likewise (in place: the same products and differences)
         u_p, g_p = [], []
-        for uk, gk, ak in zip(u, g, axis):
+        for uk, gk, ak in zip(u, g, axis, strict=True):
             r = ak * du
             u_p.append(np.subtract(uk, r, out=r))
             r = ak * dg

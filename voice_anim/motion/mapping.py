@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import rotations as rot
 from ..errors import MappingError
+from . import rotations as rot
 from .rig import JOINT_NAMES
 
 __all__ = ["Mapping", "PRESETS", "auto_map", "resolve_mapping", "MappingError", "clean_name",
@@ -39,12 +39,15 @@ END_JOINTS = ("Head_comp", "Left_Hand", "Right_Hand", "Left_Foot", "Right_Foot")
 
 @dataclass
 class Mapping:
+    """Which source joint drives each rig joint, how it was found, and optional end-bone tails."""
     preset: str
     joints: dict[str, str]  # target joint name -> source joint name
     tails: dict[str, list[str]] = field(default_factory=dict)  # optional, end joints only
     method: str = "preset"
 
     def to_json(self) -> str:
+        """The mapping as JSON text (the format :meth:`from_json` and ``.json`` mapping files
+        read)."""
         return json.dumps({"format": "voice_anim.motion.mapping", "version": 1, "preset": self.preset,
                            "method": self.method,
                            "joints": {k: self.joints[k] for k in JOINT_NAMES if k in self.joints},
@@ -52,6 +55,7 @@ class Mapping:
 
     @classmethod
     def from_json(cls, text_or_path) -> "Mapping":
+        """A Mapping from JSON text or a ``.json`` file path; MappingError when malformed."""
         src = str(text_or_path)
         where = "mapping JSON"
         if not src.lstrip().startswith("{"):
@@ -78,9 +82,11 @@ class Mapping:
         return cls(str(data.get("preset", "custom")), joints, tails, str(data.get("method", "file")))
 
     def missing(self) -> list[str]:
+        """Rig joints without a source joint."""
         return [n for n in JOINT_NAMES if n not in self.joints]
 
     def validate(self, motion) -> None:
+        """Raise MappingError unless every rig joint maps to a joint of ``motion``."""
         names = set(motion.names)
         missing = self.missing()
         if missing:
@@ -190,6 +196,8 @@ def _match_preset(names: list[str], table) -> dict[str, str]:
 
 
 def preset_mapping(motion, preset: str) -> Mapping:
+    """The mapping of the named preset for ``motion``; MappingError for an unknown preset or
+    missing joints."""
     if preset not in _PRESET_TABLES:
         raise MappingError(f"unknown mapping preset {preset!r}; presets are "
                            f"{', '.join(_PRESET_TABLES)} (or 'auto', or a .json file)")
@@ -257,10 +265,52 @@ def _limb_pair(chain: list[int], pos, samples=None) -> tuple[int, int, int] | No
 
 
 def topology_map(motion) -> Mapping:
-    """Map by hierarchy and geometry only (names ignored)."""
+    """Map by hierarchy and geometry only (names ignored): the hips are the first joint with two
+    limbs going down and one going up, the chest the first joint above them with two sideways
+    limbs; left is +X when the character faces +Z (facing from the toes). Raises MappingError
+    (why, in words) for anything that does not look like a humanoid."""
     names = motion.names
     parents = motion.parents
-    J = len(names)
+    pos, ends, samples = _topology_pose(motion)
+    children = [[] for _ in range(len(names))]
+    for i, p in enumerate(parents):
+        if p >= 0:
+            children[p].append(i)
+    height = float(np.ptp(np.concatenate([pos, ends])[:, 1])) or 1.0
+    fname = os.path.basename(motion.path or "the clip")
+    hips, down, up = _find_hips(names, children, pos, ends, height, fname)
+    # legs: the two lowest-reaching downward subtrees
+    down = sorted(down, key=lambda s: s[2][:, 1].min())[:2]
+    legs = []
+    for c, leaves, d, _far in down:
+        lowest = leaves[int(np.argmin(d[:, 1]))]
+        chain = _path(parents, hips, lowest)[1:]
+        pair = _limb_pair(chain, pos, samples)
+        if pair is None:
+            raise MappingError(f"{fname}: the leg from {names[c]!r} has fewer than two segments")
+        legs.append(pair)
+    _c, leaves, d, _far = max(up, key=lambda s: s[2][:, 1].max())
+    top = leaves[int(np.argmax(d[:, 1]))]
+    head_path = _path(parents, hips, top)[1:]
+    chest, arms = _chest_and_arms(motion, hips, head_path, children, pos, ends, samples, height, fname)
+    trunk, neck, head = _trunk_neck_head(motion, head_path, chest, hips, ends[top], pos, height, fname)
+    left_dir = _left_direction(legs, children, pos, ends)
+    legs.sort(key=lambda pr: -float(pos[list(pr)].mean(0) @ left_dir))
+    arms.sort(key=lambda pr: -float(pos[list(pr)].mean(0) @ left_dir))
+    j = {"Hip": hips, "Trunk_comp": trunk, "Neck": neck, "Head_comp": head}
+    for side, leg, arm in zip(("Left", "Right"), legs, arms, strict=True):
+        j[f"{side}_Thigh"], j[f"{side}_Shin"], j[f"{side}_Foot"] = leg
+        j[f"{side}_Shoulder"], j[f"{side}_Forearm"], j[f"{side}_Hand"] = arm
+    used = list(j.values())
+    if len(set(used)) != len(used):
+        raise MappingError(f"{fname}: topology mapping is ambiguous (a source joint would drive two "
+                           "rig joints); give a .json mapping")
+    return Mapping("topology", {k: names[v] for k, v in j.items()}, {}, "topology")
+
+
+def _topology_pose(motion) -> tuple:
+    """(joint positions (J,3), End Site or joint positions (J,3), sampled world positions or
+    None) of the pose topology_map measures: frame 0 when there is one."""
     pos = _pose_positions(motion)
     wq0 = None
     if motion.n_frames:
@@ -276,24 +326,24 @@ def topology_map(motion) -> Mapping:
     for i, j in enumerate(motion.joints):
         if j.end_site is not None:
             ends[i] = pos[i] + (j.end_site if wq0 is None else rot.qrot(wq0[i], j.end_site))
-    children = [[] for _ in range(J)]
-    for i, p in enumerate(parents):
-        if p >= 0:
-            children[p].append(i)
-    height = float(np.ptp(np.concatenate([pos, ends])[:, 1])) or 1.0
+    return pos, ends, samples
+
+
+def _subtree_reach(children, ends, c) -> tuple:
+    """(leaf joints under ``c``, their end points)."""
+    leaves = _subtree_leaves(children, c)
+    return leaves, ends[leaves]
+
+
+def _find_hips(names, children, pos, ends, height: float, fname: str) -> tuple:
+    """(hips, downward limbs, upward limbs): the first joint with three or four limbs, two of
+    them going down and one up; each limb is (child, leaves, leaf offsets, farthest leaf)."""
     sig = 0.1 * height
-    fname = os.path.basename(motion.path or "the clip")
-
-    def subtree_reach(c):
-        leaves = _subtree_leaves(children, c)
-        return leaves, ends[leaves]
-
-    best = None
     reasons = []
-    for h in range(J):
+    for h in range(len(names)):
         subs = []
         for c in children[h]:
-            leaves, pts = subtree_reach(c)
+            leaves, pts = _subtree_reach(children, ends, c)
             d = pts - pos[h]
             reach = np.linalg.norm(d, axis=1)
             if reach.max() < sig:
@@ -308,44 +358,31 @@ def topology_map(motion) -> Mapping:
             reasons.append(f"joint {names[h]!r} has {len(subs)} limbs")
             continue
         if len(down) >= 2 and len(up) >= 1:
-            best = (h, down, up)
-            break
+            return h, down, up
         reasons.append(f"joint {names[h]!r} has {len(down)} limb(s) going down and {len(up)} going up")
-    if best is None:
-        why = "; ".join(reasons[:3]) or "no joint has three or more limbs"
-        raise MappingError(f"{fname} does not look like a humanoid: found no hips (a joint with two "
-                           f"legs going down and a spine going up) — {why}. A humanoid needs a spine, "
-                           "two legs and two arms; map it by hand with a .json mapping if it is one")
-    hips, down, up = best
-    # legs: the two lowest-reaching downward subtrees
-    down = sorted(down, key=lambda s: s[2][:, 1].min())[:2]
-    legs = []
-    for c, leaves, d, far in down:
-        lowest = leaves[int(np.argmin(d[:, 1]))]
-        chain = _path(parents, hips, lowest)[1:]
-        pair = _limb_pair(chain, pos, samples)
-        if pair is None:
-            raise MappingError(f"{fname}: the leg from {names[c]!r} has fewer than two segments")
-        legs.append(pair)
-    spine_sub = max(up, key=lambda s: s[2][:, 1].max())
-    c, leaves, d, far = spine_sub
-    top = leaves[int(np.argmax(d[:, 1]))]
-    head_path = _path(parents, hips, top)[1:]
-    # chest: first joint on the head path with two sideways limbs
-    chest = None
-    arms = []
+    why = "; ".join(reasons[:3]) or "no joint has three or more limbs"
+    raise MappingError(f"{fname} does not look like a humanoid: found no hips (a joint with two "
+                       f"legs going down and a spine going up) — {why}. A humanoid needs a spine, "
+                       "two legs and two arms; map it by hand with a .json mapping if it is one")
+
+
+def _chest_and_arms(motion, hips, head_path, children, pos, ends, samples, height: float,
+                    fname: str) -> tuple:
+    """(chest, [two arm joint pairs]): the first joint on the head path with two sideways limbs
+    reaching over 0.2 of the height, the two longest taken as arms."""
+    names, parents = motion.names, motion.parents
     for k in head_path:
         side = []
         for ch in children[k]:
             if ch in head_path:
                 continue
-            lv, pts = subtree_reach(ch)
+            lv, pts = _subtree_reach(children, ends, ch)
             reach = np.linalg.norm(pts - pos[k], axis=1)
             if reach.max() > 0.2 * height:
                 far_leaf = lv[int(np.argmax(reach))]
                 side.append((ch, far_leaf, float(reach.max())))
         if len(side) >= 2:
-            chest = k
+            arms = []
             side = sorted(side, key=lambda s: -abs(s[2]))[:2]
             for ch, leaf, _ in side:
                 chain = _path(parents, k, leaf)[1:]
@@ -353,18 +390,22 @@ def topology_map(motion) -> Mapping:
                 if pair is None:
                     raise MappingError(f"{fname}: the arm from {names[ch]!r} has fewer than two segments")
                 arms.append(pair)
-            break
-    if chest is None:
-        raise MappingError(f"{fname} does not look like a humanoid: the spine above "
-                           f"{names[hips]!r} has no joint with two arms leaving sideways")
-    # trunk: first joint above the hips with a non-zero offset; head/neck near the top
+            return k, arms
+    raise MappingError(f"{fname} does not look like a humanoid: the spine above "
+                       f"{names[hips]!r} has no joint with two arms leaving sideways")
+
+
+def _trunk_neck_head(motion, head_path, chest, hips, top_pt, pos, height: float, fname: str) -> tuple:
+    """(trunk, neck, head) on the head path: the trunk is the first joint above the hips with a
+    non-zero offset, the head the last joint at least 0.06 of the height below the top point
+    ``top_pt``, the neck its parent."""
+    names, parents = motion.names, motion.parents
     i_chest = head_path.index(chest)
     trunk = next((k for k in head_path[:i_chest + 1] if np.linalg.norm(pos[k] - pos[hips]) > 1e-6 * height),
                  head_path[0])
     above = head_path[i_chest + 1:]
     if not above:
         raise MappingError(f"{fname}: nothing above the chest {names[chest]!r} for the neck and head")
-    top_pt = ends[top]
     cand = [k for k in above if np.linalg.norm(top_pt - pos[k]) >= 0.06 * height]
     head = cand[-1] if cand else above[-1]
     neck = int(parents[head]) if parents[head] != chest and parents[head] >= 0 else head
@@ -372,26 +413,20 @@ def topology_map(motion) -> Mapping:
         raise MappingError(f"{fname}: cannot tell the neck from the head above {names[chest]!r}")
     if trunk in (chest, neck) and trunk == neck:
         raise MappingError(f"{fname}: the spine is too short to map")
-    # left/right: left is +X when the character faces +Z; facing from the toes
+    return trunk, neck, head
+
+
+def _left_direction(legs, children, pos, ends) -> np.ndarray:
+    """The character's left: up x forward, forward from the ankles to the toes (+Z when the feet
+    say nothing)."""
     fwd = np.zeros(3)
-    for th, sh, ft in legs:
+    for _thigh, _shin, ft in legs:
         toe_leaves = _subtree_leaves(children, ft)
         fwd += (ends[toe_leaves].mean(0) - pos[ft])
     fwd[1] = 0
     if np.linalg.norm(fwd) < 1e-9:
         fwd = np.array([0.0, 0.0, 1.0])
-    left_dir = np.cross([0.0, 1.0, 0.0], fwd)
-    legs.sort(key=lambda pr: -float(pos[list(pr)].mean(0) @ left_dir))
-    arms.sort(key=lambda pr: -float(pos[list(pr)].mean(0) @ left_dir))
-    j = {"Hip": hips, "Trunk_comp": trunk, "Neck": neck, "Head_comp": head}
-    for side, leg, arm in zip(("Left", "Right"), legs, arms):
-        j[f"{side}_Thigh"], j[f"{side}_Shin"], j[f"{side}_Foot"] = leg
-        j[f"{side}_Shoulder"], j[f"{side}_Forearm"], j[f"{side}_Hand"] = arm
-    used = list(j.values())
-    if len(set(used)) != len(used):
-        raise MappingError(f"{fname}: topology mapping is ambiguous (a source joint would drive two "
-                           "rig joints); give a .json mapping")
-    return Mapping("topology", {k: names[v] for k, v in j.items()}, {}, "topology")
+    return np.cross([0.0, 1.0, 0.0], fwd)
 
 
 # --------------------------------------------------------------------------- synonyms
@@ -417,6 +452,8 @@ def _side_variants(side: str, word: str) -> list[str]:
 
 
 def synonym_map(motion) -> dict[str, str]:
+    """{rig joint: source joint} for the rig joints whose cleaned source names match a synonym
+    (may be partial)."""
     cleaned = {}
     for n in motion.names:
         cleaned.setdefault(clean_name(n), n)

@@ -15,14 +15,17 @@
   between each rig bone's world frame and the rest-aligned source frame (``S(t) A``). Bone
   directions match by construction; this shows the twist the rig's locked axes and the knee/
   elbow hinge rules give up.
-* ``satisfactory``: all targets of issue 3 met (mean <= 3 deg, p95 <= 10 deg, skate <= 2 %,
+* ``satisfactory``: all ``TARGETS`` met (mean <= 3 deg, p95 <= 10 deg, skate <= 2 %,
   penetration <= 1 %, path ratio within 0.9-1.1).
 """
 from __future__ import annotations
 
 import numpy as np
 
+from . import bvh
+from . import rotations as rot
 from .rig import RIG
+from .skeleton import reference_frames, source_skeleton
 
 __all__ = ["evaluate", "TARGETS", "SKATE_SPEED", "PENETRATION_TOL", "bone_direction_errors"]
 
@@ -46,9 +49,6 @@ def _path_length(xz: np.ndarray) -> float:
 
 def evaluate(source_motion, result, mapping, *, source=None, rig=RIG) -> dict:
     """Metrics of ``result`` against ``source_motion`` (raw or normalised) under ``mapping``."""
-    from . import bvh
-    from .retarget import source_skeleton
-
     if source is None:
         m = bvh.normalize(source_motion)
         if m.n_frames != result.n_frames:
@@ -57,14 +57,11 @@ def evaluate(source_motion, result, mapping, *, source=None, rig=RIG) -> dict:
     heads = result.world_positions
     tails = result.tails
     if tails is None:
-        from . import rotations as rot
         tails = heads + rot.qrot(result.world_rotations,
                                  np.array([0.0, 1.0, 0.0]) * rig.lengths[None, :, None])
     err = bone_direction_errors(source.directions, heads, tails)
     orient = None
     if result.world_rotations is not None:
-        from . import rotations as rot
-        from .retarget import reference_frames
         ref = reference_frames(source, rig)
         orient = np.degrees(rot.qangle(rot.qmul(rot.qconj(ref), result.world_rotations)))
     fps = 1.0 / result.frame_time

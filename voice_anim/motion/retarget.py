@@ -1,6 +1,7 @@
 """Retarget a BVH :class:`~voice_anim.motion.bvh.Motion` onto the 16-joint rig (numpy, no bpy).
 
-Method (after the MakeWalk / Rokoko / Auto-Rig Pro common core, plus the paper behind issue 3):
+Method (after the MakeWalk / Rokoko / Auto-Rig Pro common core, plus a closed-form bone-direction
+correction, step 5; steps 2-4 are :mod:`voice_anim.motion.skeleton`):
 
 1. **Normalise** the clip to Y-up metres (:func:`voice_anim.motion.bvh.normalize`), resolve the mapping.
 2. **Source FK** over all frames at once: world rotations ``S`` and positions of every joint.
@@ -43,8 +44,7 @@ Additions beyond the shared API: ``RetargetOptions`` also has ``ground``, ``blen
 'first_frame') and ``scale`` (rig leg length / source leg length). ``source_skeleton()`` exposes
 the per-rig-joint source heads/tails/directions used by the solve and the metrics.
 ``ik_arms`` pulls the wrists onto the source wrists scaled by arm length, which trades some
-bone-direction fidelity (about 10 deg on the arm bones of CMU 02_05) for hand placement; it is
-off by default.
+bone-direction fidelity on the arm bones for hand placement; it is off by default.
 
 Every step is vectorized over frames; Python loops run over joints, CCD iterations and contact
 runs only. The metrics (:mod:`voice_anim.motion.metrics`) are computed into ``RetargetResult.metrics``.
@@ -60,21 +60,20 @@ from . import bvh as bvh_mod
 from . import contacts as contacts_mod
 from . import ik as ik_mod
 from . import rotations as rot
-from ..errors import MappingError
-from .mapping import END_JOINTS, Mapping, end_tail_spec, resolve_mapping
+from .mapping import Mapping, resolve_mapping
+from .metrics import evaluate
 from .rig import RIG, Rig
+from .skeleton import SourceSkeleton, desired_frames, source_joints_read, source_skeleton
 
 __all__ = ["RetargetOptions", "RetargetResult", "retarget", "result_to_motion", "SourceSkeleton",
            "source_skeleton"]
 
 _Y = np.array([0.0, 1.0, 0.0])
-_X = np.array([1.0, 0.0, 0.0])
-_HINGE_PARENT = {"Left_Thigh": "Left_Shin", "Right_Thigh": "Right_Shin",
-                 "Left_Shoulder": "Left_Forearm", "Right_Shoulder": "Right_Forearm"}
 
 
 @dataclass
 class RetargetOptions:
+    """Options of :func:`retarget`; the defaults are what the add-on uses."""
     ik_legs: bool = True  # CCD IK on the legs (foot locking and floor)
     ik_arms: bool = False  # CCD IK pulling the wrists onto the scaled source wrists
     foot_lock: bool = True  # lock feet during detected contacts
@@ -90,6 +89,8 @@ class RetargetOptions:
 
 @dataclass
 class RetargetResult:
+    """The retargeted clip on the rig: rotations, root path, contacts, the mapping used and the
+    metrics."""
     names: tuple[str, ...]  # == rig.JOINT_NAMES
     frame_time: float
     local_quaternions: np.ndarray  # (F,16,4) pose rotation of each joint in its rest frame
@@ -108,220 +109,8 @@ class RetargetResult:
 
     @property
     def n_frames(self) -> int:
+        """Number of frames."""
         return int(self.local_quaternions.shape[0])
-
-
-# --------------------------------------------------------------------------- source side
-@dataclass
-class SourceSkeleton:
-    """The normalised source reduced to what the rig needs: per rig joint, head/tail world
-    positions over frames, world rotation of the mapped joint, and the chosen rest."""
-
-    heads: np.ndarray  # (F,16,3)
-    tails: np.ndarray  # (F,16,3)
-    rotations: np.ndarray  # (F,16,4) world rotation of each mapped source joint
-    rest_heads: np.ndarray  # (16,3)
-    rest_tails: np.ndarray  # (16,3)
-    rest_rotations: np.ndarray  # (16,4)
-    rest_used: str
-    body_height: float
-    leg_length: float  # mean thigh + shin length, metres
-    # reference_frames() of this skeleton, kept by the first call (per rig): the solve and the
-    # metrics both need it
-    _ref_cache: tuple | None = field(default=None, repr=False, compare=False)
-    _dir_cache: np.ndarray | None = field(default=None, repr=False, compare=False)
-
-    @property
-    def directions(self) -> np.ndarray:
-        """(F,16,3) unit bone directions (computed once; read-only)."""
-        if self._dir_cache is None:
-            d = self.tails - self.heads
-            d = d / np.maximum(rot.vnorm(d, keepdims=True), 1e-12)
-            d.flags.writeable = False
-            self._dir_cache = d
-        return self._dir_cache
-
-
-def _tail_points(motion, mapping: Mapping, rig: Rig, wq, wp, col=None) -> np.ndarray:
-    """(F,16,3) source tail point of every rig bone. ``col``: column of each source joint in
-    ``wq``/``wp`` (None: the joint's own index)."""
-    names = motion.names
-    idx = {n: i for i, n in enumerate(names)}
-    def c_of(k):
-        if col is None:
-            return k
-        if col[k] < 0:  # _source_joints_read and this function disagree: a bug, not bad input
-            raise AssertionError(f"source joint {names[k]!r} has no world transform column")
-        return int(col[k])
-
-    child_of = _chain_children(rig)
-    F = wp.shape[0]
-    tails = np.empty((F, len(rig.names), 3))
-    for j, tname in enumerate(rig.names):
-        src_j = idx[mapping.joints[tname]]
-        src = c_of(src_j)
-        c = child_of.get(tname)
-        if c is not None:
-            tails[:, j] = wp[:, c_of(idx[mapping.joints[c]])]
-            continue
-        spec = mapping.tails.get(tname) or end_tail_spec(motion, mapping.joints[tname], tname)
-        pts = []
-        for s in spec:
-            if s.endswith("@end"):
-                k = idx.get(s[:-4])
-                if k is not None and motion.joints[k].end_site is not None:
-                    pts.append(wp[:, c_of(k)] + rot.qrot(wq[:, c_of(k)], motion.joints[k].end_site))
-            elif s in idx:
-                pts.append(wp[:, c_of(idx[s])])
-        if pts:
-            tails[:, j] = np.mean(pts, axis=0)
-        else:  # extend the joint's own offset, rotated by the joint
-            off = motion.joints[src_j].offset
-            if np.linalg.norm(off) < 1e-9:
-                off = np.array([0.0, 0.1, 0.0])
-            tails[:, j] = wp[:, src] + rot.qrot(wq[:, src], off)
-        # guard against zero-length end bones
-        bad = rot.vnorm(tails[:, j] - wp[:, src]) < 1e-9
-        if np.any(bad):
-            tails[bad, j] = wp[bad, src] + rot.qrot(wq[bad, src], np.array([0.0, 0.1, 0.0]))
-    return tails
-
-
-def _source_joints_read(motion, mapping: Mapping, rig: Rig) -> list[int]:
-    """Indices of the source joints whose world transforms :func:`source_skeleton` reads (the
-    mapped joints and the tail points of _tail_points); the FK needs only them and their
-    ancestors (fingers, thumbs, toes... are never read)."""
-    idx = {n: i for i, n in enumerate(motion.names)}
-    child_of = _chain_children(rig)
-    out = set()
-    for tname in rig.names:
-        out.add(idx[mapping.joints[tname]])
-        if child_of.get(tname) is not None:
-            continue  # the child's mapped joint, already in
-        spec = mapping.tails.get(tname) or end_tail_spec(motion, mapping.joints[tname], tname)
-        for s in spec:
-            k = idx.get(s[:-4] if s.endswith("@end") else s)
-            if k is not None:
-                out.add(k)
-    return sorted(out)
-
-
-def _chain_children(rig: Rig) -> dict[str, str]:
-    out = {}
-    for j, name in enumerate(rig.names):
-        for k, other in enumerate(rig.names):
-            if rig.parents[k] == j and np.linalg.norm(rig.heads[k] - rig.tails[j]) < 1e-6:
-                out[name] = other
-                break
-    return out
-
-
-def _rest_score(dirs: np.ndarray, rig: Rig, heads: np.ndarray) -> float:
-    """Mean angle (deg) between rest bone directions and the rig's, after facing alignment."""
-    g = _facing_rotation(heads, rig)
-    tgt = rig.tails - rig.heads
-    tgt = tgt / rot.vnorm(tgt, keepdims=True)
-    tgt = rot.qrot(g, tgt)
-    cos = np.clip(rot.vdot(dirs, tgt), -1, 1)
-    return float(np.degrees(np.arccos(cos)).mean())
-
-
-def _facing_rotation(heads: np.ndarray, rig: Rig) -> np.ndarray:
-    """Quaternion G taking the rig's rest body frame (left=+X, up=+Y) onto the source's."""
-    n = rig.names
-    i = {k: n.index(k) for k in n}
-    lat = (heads[i["Left_Thigh"]] - heads[i["Right_Thigh"]]) + \
-          (heads[i["Left_Shoulder"]] - heads[i["Right_Shoulder"]])
-    up = heads[i["Neck"]] - heads[i["Hip"]]
-    return _frame_quat(up, lat)
-
-
-def _frame_quat(y_dir: np.ndarray, x_hint: np.ndarray) -> np.ndarray:
-    """Quaternion of the frame with Y along ``y_dir`` and X as close as possible to ``x_hint``."""
-    y = y_dir / np.maximum(rot.vnorm(y_dir, keepdims=True), 1e-12)
-    x = x_hint - y * rot.vdot(x_hint, y, keepdims=True)
-    nx = rot.vnorm(x, keepdims=True)
-    # fall back to any perpendicular when the hint is parallel to y
-    alt = rot.cross(y, np.where(np.abs(y[..., :1]) < 0.9, _X, np.array([0.0, 0.0, 1.0])))
-    x = np.where(nx < 1e-9, alt, x)
-    x = x / np.maximum(rot.vnorm(x, keepdims=True), 1e-12)
-    z = rot.cross(x, y)
-    return rot.qfrom_matrix(np.stack([x, y, z], axis=-1))
-
-
-def source_skeleton(motion, mapping: Mapping, rig: Rig = RIG, rest: str = "auto",
-                    world=None) -> SourceSkeleton:
-    # world: (wq, wp) of every joint, or (sub, wq, wp) of the joints sub (world_transforms_of)
-    if world is None:
-        world = motion.world_transforms()
-    col = None
-    if len(world) == 3:
-        sub, wq, wp = world
-        col = np.full(len(motion.joints), -1, dtype=np.int64)
-        col[sub] = np.arange(len(sub))
-    else:
-        wq, wp = world
-    idx = {n: i for i, n in enumerate(motion.names)}
-    src_m = np.array([idx[mapping.joints[t]] for t in rig.names])
-    src = src_m if col is None else col[src_m]
-    heads = wp[:, src]
-    tails = _tail_points(motion, mapping, rig, wq, wp, col)
-    rotations = wq[:, src]
-    # rest candidates: OFFSET pose (rotations identity) and frame 0
-    bq, bp = _bind_world(motion)
-    b_tails = _tail_points(motion, mapping, rig, bq[None], bp[None])[0]
-    cand = {"bind": (bp[src_m], b_tails, bq[src_m])}
-    if heads.shape[0]:
-        cand["first_frame"] = (heads[0], tails[0], rotations[0])
-    if rest == "auto":
-        scores = {}
-        for k, (h, t, _) in cand.items():
-            d = t - h
-            d = d / np.maximum(rot.vnorm(d, keepdims=True), 1e-12)
-            scores[k] = _rest_score(d, rig, h)
-        rest_used = min(scores, key=scores.get)
-    else:
-        if rest not in cand:
-            raise ValueError(f"rest must be 'auto', 'first_frame' or 'bind', not {rest!r}")
-        rest_used = rest
-    rh, rt, rq = cand[rest_used]
-    # End bones (head, hands, feet) have arbitrary tails (End Sites, toes, fingers): their
-    # direction is taken rest-aligned, i.e. the rig's rest relation to the parent bone, carried
-    # by the source joint's rotation from its rest: d(t) = S(t) S_rest^-1 e*, with
-    # e* = Q(G p_rig -> p_src) G e_rig.
-    rt = rt.copy()
-    g = _facing_rotation(rh, rig)
-    ri = {n: k for k, n in enumerate(rig.names)}
-    for name in END_JOINTS:
-        j = ri[name]
-        p = int(rig.parents[j])
-        p_src = rt[p] - rh[p]
-        p_rig = rig.tails[p] - rig.heads[p]
-        e_rig = rig.tails[j] - rig.heads[j]
-        e_star = rot.qrot(rot.qbetween(rot.qrot(g, p_rig), p_src), rot.qrot(g, e_rig))
-        length = max(np.linalg.norm(rt[j] - rh[j]), 1e-6)
-        e_star = e_star / np.linalg.norm(e_star) * length
-        rt[j] = rh[j] + e_star
-        delta = rot.qmul(rotations[:, j], rot.qconj(rq[j]))
-        tails[:, j] = heads[:, j] + rot.qrot(delta, e_star)
-    i = {k: rig.names.index(k) for k in rig.names}
-    leg = []
-    for s in ("Left", "Right"):
-        leg.append(np.linalg.norm(rh[i[f"{s}_Shin"]] - rh[i[f"{s}_Thigh"]]) +
-                   np.linalg.norm(rh[i[f"{s}_Foot"]] - rh[i[f"{s}_Shin"]]))
-    allpts = np.concatenate([rh, rt])
-    height = float(np.ptp(allpts[:, 1]))
-    if height < 1e-6:
-        height = float(np.linalg.norm(np.ptp(allpts, axis=0)))
-    return SourceSkeleton(heads, tails, rotations, rh, rt, rq, rest_used, max(height, 1e-6),
-                          float(np.mean(leg)))
-
-
-def _bind_world(motion):
-    """World rotations/positions of the OFFSET pose (identity rotations, OFFSET translations)."""
-    J = len(motion.joints)
-    pos = motion.rest_positions()
-    return rot.qidentity((J,)), pos
 
 
 # --------------------------------------------------------------------------- solving
@@ -369,19 +158,11 @@ def _project(P, joint, v_local: np.ndarray, limits_3dof: bool = True) -> np.ndar
         e[:, 0], e[:, 1], e[:, 2] = rot.euler_from_components(*qn, order)
     else:
         e = rot.qto_euler(P, order)
-    free = np.array([a in joint.dof for a in order])
     if len(joint.dof) == 3:
         if not joint.limits or not limits_3dof:
             return e
-        # Blender's Limit Rotation decomposes with the bone's order, keeps the equivalent triple
-        # with the smaller sum of |angles|, and clamps: do the same so the pose Blender shows is
-        # the pose computed here
-        alt = _wrap(np.stack([e[:, 0] + np.pi, np.pi - e[:, 1], e[:, 2] + np.pi], axis=-1))
-        e = np.where((rot.rowsum(np.abs(alt)) < rot.rowsum(np.abs(e)))[:, None], alt, e)
-        for k, a in enumerate(order):
-            if a in joint.limits:
-                e[:, k] = _limit(joint, a, e[:, k])
-        return e
+        return _project_3dof(e, joint)
+    free = np.array([a in joint.dof for a in order])
     # of the two equivalent Euler triples keep the one whose locked axes are nearest zero
     alt = np.stack([e[:, 0] + np.pi, np.pi - e[:, 1], e[:, 2] + np.pi], axis=-1)
     cost = rot.rowsum(np.abs(_wrap(e[:, ~free])))
@@ -391,71 +172,101 @@ def _project(P, joint, v_local: np.ndarray, limits_3dof: bool = True) -> np.ndar
     v_len = rot.vnorm(v_local, keepdims=True)
     v = v_local / np.maximum(v_len, 1e-12)
     if joint.dof == "XZ" and pos["X"] < pos["Z"]:
-        a1 = np.arcsin(np.clip(v[:, 2], -1, 1))
-        b1 = np.arctan2(-v[:, 0], v[:, 1])
-
-        def clamped(a_, b_, v_):  # a solution clamped to the limits, and whether it was exact
-            bc = _limit(joint, "Z", b_)
-            ac = a_.copy()
-            moved = np.flatnonzero(bc != b_)
-            if len(moved):
-                ac[moved] = _best_first_angle(v_[moved], "Z", bc[moved])
-            ac = _limit(joint, "X", ac)
-            return ac, bc, (bc == b_) & (ac == a_)
-
-        # the two exact solutions (a, b) and (pi - a, b + pi), clamped; the second is kept where
-        # it points the bone closer to v by more than 1e-9. Where the first was not clamped and
-        # v is a unit vector, the first points along v to rounding (error 1 - O(1e-16), the most
-        # any direction reaches) and stays: the second is needed on the other frames only
-        ax, az, exact1 = clamped(a1, b1, v)
-        h = np.flatnonzero(~(exact1 & (v_len[:, 0] >= 1e-12)))
-        if len(h):
-            vh = v[h]
-            ac2, bc2, _ = clamped(_wrap(np.pi - a1[h]), _wrap(b1[h] + np.pi), vh)
-            ac1, bc1 = ax[h], az[h]
-            err1, err2 = (rot.vdot(rot.qrot(rot.qmul(rot.axis_quat("Z", bc), rot.axis_quat("X", ac)), _Y), vh)
-                          for ac, bc in ((ac1, bc1), (ac2, bc2)))
-            better = err2 > err1 + 1e-9
-            ax[h] = np.where(better, ac2, ac1)
-            az[h] = np.where(better, bc2, bc1)
-        e[:, pos["X"]] = ax
-        e[:, pos["Z"]] = az
+        _project_xz(e, joint, pos, v, v_len)
     elif joint.dof == "XY" and pos["X"] < pos["Y"]:
-        # exact direction needs beta = azimuth of v about the rest axis (either sign of alpha);
-        # take the branch nearest the projected twist and move at most TWIST_SLACK from it, so
-        # the bone direction is corrected without spinning the joint
-        beta_p = e[:, pos["Y"]]
-        az = np.arctan2(v[:, 0], v[:, 2])
-        cand = np.stack([az, az + np.pi], -1)
-        dev = _wrap(cand - beta_p[:, None])
-        pick = np.take_along_axis(dev, np.argmin(np.abs(dev), -1)[:, None], -1)[:, 0]
-        tilt = np.sqrt(v[:, 0] ** 2 + v[:, 2] ** 2)
-        slack = np.radians(_TWIST_SLACK_DEG)
-        # full correction up to the slack, fading to none at 90 deg (where the nearest branch
-        # switches sides), so the result stays continuous
-        fade = np.clip((np.pi / 2 - np.abs(pick)) / (np.pi / 2 - slack), 0.0, 1.0)
-        corr = np.where(np.abs(pick) <= slack, pick, pick * fade)
-        # near the rest axis the azimuth is ill-defined and the error small: ramp in from 5 to 25 deg
-        lo_t, hi_t = np.sin(np.radians(5.0)), np.sin(np.radians(25.0))
-        corr *= np.clip((tilt - lo_t) / (hi_t - lo_t), 0.0, 1.0)
-        beta = _limit(joint, "Y", beta_p + corr)
-        e[:, pos["Y"]] = beta
-        e[:, pos["X"]] = _limit(joint, "X", _best_first_angle(v, "Y", beta))
+        _project_xy(e, joint, pos, v)
     elif "X" in joint.dof and (joint.dof == "X" or joint.dof == "YX"):
-        ix = pos["X"]
-        flex = np.arctan2(v[:, 2], v[:, 1])
-        lo, hi = joint.limits.get("X", (-180.0, 180.0))
-        if lo >= 0.0 and hi > 90.0:
-            # one-way hinge: past straight maps to straight, a wrap near -180 (fully folded)
-            # to the upper limit
-            flex = np.where(flex < -np.pi / 2, np.radians(hi), flex)
-        e[:, ix] = np.clip(flex, np.radians(lo), np.radians(hi))
-        if "Y" in joint.dof:
-            e[:, pos["Y"]] = _limit(joint, "Y", e[:, pos["Y"]])
+        _project_hinge(e, joint, pos, v)
     else:
         for a in joint.dof:
             e[:, pos[a]] = _limit(joint, a, e[:, pos[a]])
     return e
+
+
+def _project_3dof(e: np.ndarray, joint) -> np.ndarray:
+    """A 3-DOF joint's Euler triple clamped as Blender's Limit Rotation does it: decomposed in
+    the bone's order, the equivalent triple with the smaller sum of |angles| kept, then clamped,
+    so the pose Blender shows is the pose computed here."""
+    alt = _wrap(np.stack([e[:, 0] + np.pi, np.pi - e[:, 1], e[:, 2] + np.pi], axis=-1))
+    e = np.where((rot.rowsum(np.abs(alt)) < rot.rowsum(np.abs(e)))[:, None], alt, e)
+    for k, a in enumerate(joint.rotation_order):
+        if a in joint.limits:
+            e[:, k] = _limit(joint, a, e[:, k])
+    return e
+
+
+def _project_xz(e: np.ndarray, joint, pos: dict, v: np.ndarray, v_len: np.ndarray) -> None:
+    """'XZ' joints (X then Z), in place on ``e``: both angles in closed form so the bone points
+    along ``v`` (unit; ``v_len`` its length before normalising), clamped to the limits."""
+    a1 = np.arcsin(np.clip(v[:, 2], -1, 1))
+    b1 = np.arctan2(-v[:, 0], v[:, 1])
+
+    def clamped(a_, b_, v_):  # a solution clamped to the limits, and whether it was exact
+        bc = _limit(joint, "Z", b_)
+        ac = a_.copy()
+        moved = np.flatnonzero(bc != b_)
+        if len(moved):
+            ac[moved] = _best_first_angle(v_[moved], "Z", bc[moved])
+        ac = _limit(joint, "X", ac)
+        return ac, bc, (bc == b_) & (ac == a_)
+
+    # the two exact solutions (a, b) and (pi - a, b + pi), clamped; the second is kept where
+    # it points the bone closer to v by more than 1e-9. Where the first was not clamped and
+    # v is a unit vector, the first points along v to rounding (error 1 - O(1e-16), the most
+    # any direction reaches) and stays: the second is needed on the other frames only
+    ax, az, exact1 = clamped(a1, b1, v)
+    h = np.flatnonzero(~(exact1 & (v_len[:, 0] >= 1e-12)))
+    if len(h):
+        vh = v[h]
+        ac2, bc2, _ = clamped(_wrap(np.pi - a1[h]), _wrap(b1[h] + np.pi), vh)
+        ac1, bc1 = ax[h], az[h]
+        err1, err2 = (rot.vdot(rot.qrot(rot.qmul(rot.axis_quat("Z", bc), rot.axis_quat("X", ac)), _Y), vh)
+                      for ac, bc in ((ac1, bc1), (ac2, bc2)))
+        better = err2 > err1 + 1e-9
+        ax[h] = np.where(better, ac2, ac1)
+        az[h] = np.where(better, bc2, bc1)
+    e[:, pos["X"]] = ax
+    e[:, pos["Z"]] = az
+
+
+def _project_xy(e: np.ndarray, joint, pos: dict, v: np.ndarray) -> None:
+    """'XY' joints (X then a twist Y about the rest bone axis), in place on ``e``: the twist
+    moved towards the exact direction by at most ``_TWIST_SLACK_DEG``, then the best flexion."""
+    # exact direction needs beta = azimuth of v about the rest axis (either sign of alpha);
+    # take the branch nearest the projected twist and move at most TWIST_SLACK from it, so
+    # the bone direction is corrected without spinning the joint
+    beta_p = e[:, pos["Y"]]
+    az = np.arctan2(v[:, 0], v[:, 2])
+    cand = np.stack([az, az + np.pi], -1)
+    dev = _wrap(cand - beta_p[:, None])
+    pick = np.take_along_axis(dev, np.argmin(np.abs(dev), -1)[:, None], -1)[:, 0]
+    tilt = np.sqrt(v[:, 0] ** 2 + v[:, 2] ** 2)
+    slack = np.radians(_TWIST_SLACK_DEG)
+    # full correction up to the slack, fading to none at 90 deg (where the nearest branch
+    # switches sides), so the result stays continuous
+    fade = np.clip((np.pi / 2 - np.abs(pick)) / (np.pi / 2 - slack), 0.0, 1.0)
+    corr = np.where(np.abs(pick) <= slack, pick, pick * fade)
+    # near the rest axis the azimuth is ill-defined and the error small: ramp in from 5 to 25 deg
+    lo_t, hi_t = np.sin(np.radians(5.0)), np.sin(np.radians(25.0))
+    corr *= np.clip((tilt - lo_t) / (hi_t - lo_t), 0.0, 1.0)
+    beta = _limit(joint, "Y", beta_p + corr)
+    e[:, pos["Y"]] = beta
+    e[:, pos["X"]] = _limit(joint, "X", _best_first_angle(v, "Y", beta))
+
+
+def _project_hinge(e: np.ndarray, joint, pos: dict, v: np.ndarray) -> None:
+    """Hinges ('X', or twist 'Y' then flex 'X'), in place on ``e``: the in-plane flexion
+    towards ``v``, clamped, so a knee or an elbow never bends backwards."""
+    ix = pos["X"]
+    flex = np.arctan2(v[:, 2], v[:, 1])
+    lo, hi = joint.limits.get("X", (-180.0, 180.0))
+    if lo >= 0.0 and hi > 90.0:
+        # one-way hinge: past straight maps to straight, a wrap near -180 (fully folded)
+        # to the upper limit
+        flex = np.where(flex < -np.pi / 2, np.radians(hi), flex)
+    e[:, ix] = np.clip(flex, np.radians(lo), np.radians(hi))
+    if "Y" in joint.dof:
+        e[:, pos["Y"]] = _limit(joint, "Y", e[:, pos["Y"]])
 
 
 def _to_xyz(e: np.ndarray, order: str) -> np.ndarray:
@@ -637,90 +448,6 @@ class _Solver:
         return offs, rotated
 
 
-
-def _bend_weight(a: np.ndarray, b: np.ndarray, full_deg: float = 15.0) -> np.ndarray:
-    s = rot.vnorm(rot.cross(a, b))
-    return np.clip(s / np.sin(np.radians(full_deg)), 0.0, 1.0)
-
-
-def _plane_normal(a: np.ndarray, b: np.ndarray, fallback: np.ndarray) -> np.ndarray:
-    """Unit ``a x b`` (hinge axis of a bend from a towards b), blended into ``fallback`` (made
-    perpendicular to a) when a and b are nearly parallel."""
-    n = rot.cross(a, b)
-    n_hat = n / np.maximum(rot.vnorm(n, keepdims=True), 1e-12)
-    fb = fallback - a * rot.vdot(fallback, a, keepdims=True)
-    fb = fb / np.maximum(rot.vnorm(fb, keepdims=True), 1e-12)
-    w = _bend_weight(a, b)[:, None]
-    x = w * n_hat + (1 - w) * fb
-    bad = rot.vnorm(x) < 1e-6
-    x[bad] = fb[bad]
-    return x / np.maximum(rot.vnorm(x, keepdims=True), 1e-12)
-
-
-def reference_frames(src: SourceSkeleton, rig: Rig = RIG) -> np.ndarray:
-    """(F,16,4) rest-aligned source frames ``S(t) * A`` (see step 3 of the module docstring):
-    what each rig bone's world frame would be if the rig had every DOF of the source."""
-    ref_c = _reference_components(src, rig)
-    if src._ref_cache[1] is None:  # the stacked array, built when first asked for (metrics)
-        ref = np.stack(ref_c, axis=-1)
-        ref.flags.writeable = False  # shared by every caller
-        src._ref_cache = (rig, ref, ref_c)
-    return src._ref_cache[1]
-
-
-def _reference_components(src: SourceSkeleton, rig: Rig) -> tuple:
-    """:func:`reference_frames` as its four (F,16) components (what the solve reads), cached on
-    ``src`` per rig."""
-    cached = src._ref_cache
-    if cached is not None and cached[0] is rig:
-        return cached[2]
-    g = _facing_rotation(src.rest_heads, rig)
-    rest_q = rot.qfrom_matrix(rig.rest_frames)
-    tgt_dir = rig.tails - rig.heads
-    rest_dir = src.rest_tails - src.rest_heads
-    q_align = rot.qbetween(rot.qrot(g, tgt_dir), rest_dir)  # (16,4)
-    A = rot.qmul(rot.qconj(src.rest_rotations), rot.qmul(q_align, rot.qmul(g, rest_q)))
-    # component-major product (rotations._qmul: the same values as rot.qmul(src.rotations, A))
-    ref_c = rot._qmul(rot._comps(src.rotations), tuple(A[:, k] for k in range(4)))
-    src._ref_cache = (rig, None, ref_c)
-    return ref_c
-
-
-def _desired_frames(src: SourceSkeleton, rig: Rig, solver: _Solver) -> np.ndarray:
-    """(16,F,4) desired world bone frames, joint-major (directions exact, twist from the rules
-    above)."""
-    names = rig.names
-    i = {n: k for k, n in enumerate(names)}
-    d_src = src.directions  # (F,16,3)
-    w_ref_c = _reference_components(src, rig)  # reference_frames(), as components
-    # swing the reference onto the exact direction (component-major, same values as
-    # qmul(qbetween(qrot(w_ref, Y), d_src), w_ref))
-    y_ref = rot._qrot_y(w_ref_c, 1.0)
-    w_des = np.stack([c.T for c in rot._qmul(rot._qbetween(y_ref, rot._comps(d_src)), w_ref_c)], axis=-1)
-    # twist rules
-    h = src.heads
-    hip_lat = h[:, i["Left_Thigh"]] - h[:, i["Right_Thigh"]]
-    sh_lat = h[:, i["Left_Shoulder"]] - h[:, i["Right_Shoulder"]]
-    for name, lat in (("Hip", hip_lat), ("Trunk_comp", sh_lat)):
-        k = i[name]
-        x_rest = rig.rest_frames[k][:, 0]  # (1,0,0) for both
-        # lateral hint expressed so that the rig's rest X maps onto it
-        w_des[k] = _frame_quat(d_src[:, k], lat * np.sign(x_rest[0] or 1.0))
-    for upper, lower in _HINGE_PARENT.items():
-        ku, kl = i[upper], i[lower]
-        u, f = d_src[:, ku], d_src[:, kl]
-        x_ref = rot.qrot(w_des[ku], _X)
-        hint = _plane_normal(u, f, x_ref)
-        if upper.endswith("Thigh"):
-            # a straight leg takes its twist from the plane of shin and foot (toe direction)
-            foot = d_src[:, i[lower.replace("Shin", "Foot")]]
-            foot_n = _plane_normal(foot, f, x_ref)
-            w_knee = _bend_weight(u, f)
-            hint = w_knee[:, None] * hint + (1 - w_knee[:, None]) * foot_n
-        w_des[ku] = _frame_quat(u, hint)
-    return w_des
-
-
 def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
              rig: Rig = RIG) -> RetargetResult:
     """Retarget ``motion`` (a parsed :class:`~voice_anim.motion.bvh.Motion`) onto ``rig``."""
@@ -732,14 +459,14 @@ def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
     if m.n_frames == 0:
         raise bvh_mod.BVHError("the clip has no frames to retarget", motion.path)
     mp = resolve_mapping(m, mapping)
-    world = m.world_transforms_of(_source_joints_read(m, mp, rig))
+    world = m.world_transforms_of(source_joints_read(m, mp, rig))
     src = source_skeleton(m, mp, rig, opts.rest, world)
     solver = _Solver(rig)
     F, J = src.heads.shape[0], len(rig.names)
     scale = (rig.lengths[rig.index("Left_Thigh")] + rig.lengths[rig.index("Left_Shin")]) / max(src.leg_length, 1e-9)
 
     # the top-down solve on joint-major (J, F, .) arrays: each joint's frames are contiguous
-    w_des_jm = _desired_frames(src, rig, solver)
+    w_des_jm = desired_frames(src, rig)
     d_src = src.directions
     d_src_jm = np.ascontiguousarray(d_src.transpose(1, 0, 2))
     euler_jm = np.zeros((J, F, 3))
@@ -805,7 +532,6 @@ def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
                          contacts, mp, {}, warnings, world_q, tails, motion.path, src.rest_used,
                          float(scale))
     if opts.compute_metrics:
-        from .metrics import evaluate
         res.metrics = evaluate(m, res, mp, source=src)
     return res
 
@@ -867,9 +593,9 @@ def _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads, tails, contac
         pf = solver.parent_frame(kt, world_q[active, rig.parents[kt]])
         pf_inv = rot.qconj(pf)
 
-        def clamp(w, _j=kt):
-            e = _project(rot.qmul(pf_inv, w), rig.joints[_j], None, True)
-            return rot.qmul(pf, rot.qfrom_euler(e, rig.joints[_j].rotation_order))
+        def clamp(w, _j=kt, _pf=pf, _pf_inv=pf_inv):  # this side's frames, bound now
+            e = _project(rot.qmul(_pf_inv, w), rig.joints[_j], None, True)
+            return rot.qmul(_pf, rot.qfrom_euler(e, rig.joints[_j].rotation_order))
 
         clamp_c = _clamp_3dof_components(rig.joints[kt], world_q[active, rig.parents[kt]],
                                          solver.c[kt], pf) if opts.limits else None
@@ -910,19 +636,19 @@ def _clamp_3dof_components(joint, w_parent: np.ndarray, c: np.ndarray, pf: np.nd
     if len(joint.dof) != 3 or not joint.limits:
         return None
     order = joint.rotation_order
-    pf_c = ik_mod._comps(pf)  # pf = W_parent C, as world_from_local computes it
-    wp_inv_c = ik_mod._comps(rot.qconj(w_parent))
+    pf_c = rot._comps(pf)  # pf = W_parent C, as world_from_local computes it
+    wp_inv_c = rot._comps(rot.qconj(w_parent))
     c_inv = tuple(rot.qconj(c)[k] for k in range(4))
     bounds = [(k, np.radians(joint.limits[a][0]), np.radians(joint.limits[a][1]))
               for k, a in enumerate(order) if a in joint.limits]
 
     def clamp(w):
         # local_from_world: C^-1 (W_parent^-1 W), in that association
-        P = ik_mod._qnormalize(ik_mod._qmul(c_inv, ik_mod._qmul(wp_inv_c, w)))
+        P = rot._qnormalize(rot._qmul(c_inv, rot._qmul(wp_inv_c, w)))
         e = list(rot.euler_from_components(*P, order))
         alt = [_wrap(e[0] + np.pi), _wrap(np.pi - e[1]), _wrap(e[2] + np.pi)]
         pick = _abs_sum(alt) < _abs_sum(e)  # (|a0| + |a1|) + |a2|, the same sums
-        e = [np.where(pick, a_, e_) for a_, e_ in zip(alt, e)]
+        e = [np.where(pick, a_, e_) for a_, e_ in zip(alt, e, strict=True)]
         for k, lo, hi in bounds:
             e[k] = np.clip(e[k], lo, hi)
         # qfrom_euler: the first axis quaternion, then the others multiplied on the left
@@ -932,7 +658,7 @@ def _clamp_3dof_components(joint, w_parent: np.ndarray, c: np.ndarray, pf: np.nd
         q[1 + "XYZ".index(order[0])] = np.sin(half)
         for i in range(1, 3):
             q = list(_qmul_axis_left(q, order[i], e[i]))
-        return ik_mod._qmul(pf_c, tuple(q))
+        return rot._qmul(pf_c, tuple(q))
 
     return clamp
 

@@ -123,6 +123,7 @@ class Rig:
     lengths: np.ndarray  # (J,)
 
     def index(self, name: str) -> int:
+        """Index of the rig joint called ``name``."""
         return self.names.index(name)
 
     @property
@@ -141,6 +142,7 @@ class Rig:
 
     @property
     def height(self) -> float:
+        """Height of the rest pose, lowest head or tail to the highest tail (metres)."""
         return float(self.tails[:, 1].max() - min(self.heads[:, 1].min(), self.tails[:, 1].min()))
 
 
@@ -155,6 +157,8 @@ def _frame(head, tail, x_hint) -> np.ndarray:
 
 
 def build_rig(joints: list[RigJoint] | tuple[RigJoint, ...] = tuple(_JOINTS)) -> Rig:
+    """A :class:`Rig` (rest heads, tails, frames, lengths, limits) from joint definitions,
+    parents first."""
     joints = tuple(joints)
     names = tuple(j.name for j in joints)
     parents = np.array([names.index(j.parent) if j.parent else -1 for j in joints], dtype=np.int64)

@@ -78,18 +78,21 @@ def vnorm(v: np.ndarray, keepdims: bool = False) -> np.ndarray:
 
 
 def qidentity(shape=()) -> np.ndarray:
+    """Identity quaternions of leading shape ``shape``."""
     q = np.zeros(tuple(shape) + (4,))
     q[..., 0] = 1.0
     return q
 
 
 def qnormalize(q: np.ndarray) -> np.ndarray:
+    """``q`` scaled to unit length."""
     q = _dense(q)
     n = vnorm(q, keepdims=True)
     return q / np.where(n < 1e-12, 1.0, n)
 
 
 def qconj(q: np.ndarray) -> np.ndarray:
+    """Conjugate ``(w, -x, -y, -z)``: the inverse of a unit quaternion."""
     return q * np.array([1.0, -1.0, -1.0, -1.0])
 
 
@@ -195,6 +198,7 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def qfrom_axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Quaternion rotating by ``angle`` (radians) about unit ``axis``."""
     axis = np.asarray(axis, float)
     n = vnorm(axis, keepdims=True)
     axis = axis / np.where(n < 1e-12, 1.0, n)
@@ -237,6 +241,7 @@ def qangle(q: np.ndarray) -> np.ndarray:
 
 
 def qto_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) of unit quaternions."""
     q = qnormalize(np.asarray(q, float))
     w, x, y, z = np.moveaxis(q, -1, 0)
     m = np.empty(q.shape[:-1] + (3, 3))
@@ -324,6 +329,7 @@ def qfrom_euler_components(angles: np.ndarray, order: str) -> tuple:
 
 
 def matrix_from_euler(angles: np.ndarray, order: str) -> np.ndarray:
+    """Rotation matrices of Euler angles applied in ``order``."""
     return qto_matrix(qfrom_euler(angles, order))
 
 
@@ -525,15 +531,15 @@ def _comps(a: np.ndarray) -> tuple:
 
 
 def _vsub(a, b):
-    return tuple(x - y for x, y in zip(a, b))
+    return tuple(x - y for x, y in zip(a, b, strict=True))
 
 
 def _vadd(a, b):
-    return tuple(x + y for x, y in zip(a, b))
+    return tuple(x + y for x, y in zip(a, b, strict=True))
 
 
 def _vadd_scaled(a, s, b):
-    return tuple(x + s * y for x, y in zip(a, b))
+    return tuple(x + s * y for x, y in zip(a, b, strict=True))
 
 
 def _vdot(a, b):
@@ -694,7 +700,7 @@ def _qrot(q, v):
     ut = _cross(u, t)
     if _same_arrays(*t, *ut) and (type(w) is not np.ndarray or w.shape == t[0].shape):
         try:  # the same sums in place: (v + w t) + u x t, t no longer needed
-            for tk, vk, utk in zip(t, v, ut):
+            for tk, vk, utk in zip(t, v, ut, strict=True):
                 tk *= w
                 tk += vk
                 tk += utk

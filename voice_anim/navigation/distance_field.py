@@ -184,21 +184,19 @@ class DistanceField:
         self._full_recompute()
 
     def update(self) -> FieldStats:
-        """Bring the field up to date after grid or goal changes, incrementally."""
+        """Bring the field up to date after grid or goal changes, incrementally.
+
+        Returns :attr:`stats` (what the update touched). Raises PlannerError when the grid was
+        resized since the field was built."""
         g = self.grid
         H, W = self._shape
         if (g.height, g.width) != self._shape:
             raise PlannerError("the grid was resized; build a new DistanceField")
-        inner = (slice(1, -1), slice(1, -1))
         st = self.stats
         st.full = False
         st.touched = st.invalidated = st.changed = st.sweeps = st.expansions = 0
         st.updates += 1
-        changed = self._free[inner] != g.free
-        if not np.array_equal(self._h[inner], g.heights):
-            changed |= self._h[inner] != g.heights
-        if not np.array_equal(self._e[inner], g.cost):
-            changed |= self._e[inner] != g.cost
+        changed = self._changed_cells()
         any_cell = bool(changed.any())
         if not any_cell and not self._goals_dirty:
             return st
@@ -216,34 +214,7 @@ class DistanceField:
         cells_y = []
         cells_x = []
         if len(ys):
-            ys = ys + 1
-            xs = xs + 1
-            self._free[ys, xs] = g.free[ys - 1, xs - 1]
-            self._h[ys, xs] = g.heights[ys - 1, xs - 1]
-            self._e[ys, xs] = g.cost[ys - 1, xs - 1]
-            ry0, ry1 = max(ys.min() - 2, 0), min(ys.max() + 3, H + 2)
-            rx0, rx1 = max(xs.min() - 2, 0), min(xs.max() + 3, W + 2)
-            old = [c[ry0:ry1, rx0:rx1].copy() for c in self._cost]
-            self._edge_costs(ry0, ry1, rx0, rx1)
-            par = self._parent
-            for o, (dx, dy) in enumerate(ORIENTATIONS):
-                iy, ix = np.nonzero(self._cost[o][ry0:ry1, rx0:rx1] > old[o])
-                if len(iy) == 0:
-                    continue
-                iy = iy + ry0
-                ix = ix + rx0
-                # the edge's first cell relies on it if its parent step runs along the edge;
-                # the second cell if its parent step runs back along it
-                a = par[iy, ix] == _FWD[o]
-                seeds.append(np.stack([iy[a], ix[a]], 1))
-                jy, jx = iy + dy, ix + dx
-                b = par[jy, jx] == _BWD[o]
-                seeds.append(np.stack([jy[b], jx[b]], 1))
-            cells_y.append(np.array([ry0, ry1 - 1]))
-            cells_x.append(np.array([rx0, rx1 - 1]))
-            # newly blocked cells always lose their value
-            nb = ~self._free[ys, xs]
-            seeds.append(np.stack([ys[nb], xs[nb]], 1))
+            self._take_cell_changes(ys + 1, xs + 1, seeds, cells_y, cells_x)
         # goals that went away (or got blocked) lose their zero: a raise wave from them
         removed = [c for c in old_eff if c not in new_goals or not self._free[c]]
         if removed:
@@ -263,12 +234,63 @@ class DistanceField:
             e = np.array(eff, dtype=np.int64)
             cells_y.append(e[:, 0])
             cells_x.append(e[:, 1])
-        if not cells_y:
-            return st
-        allys = np.concatenate(cells_y)
-        allxs = np.concatenate(cells_x)
+        if cells_y:
+            self._lower_wave(np.concatenate(cells_y), np.concatenate(cells_x), invalid, eff)
+        return st
+
+    def _changed_cells(self) -> np.ndarray:
+        """(H, W) mask of the grid cells whose free flag, height or extra cost changed."""
+        g = self.grid
+        inner = (slice(1, -1), slice(1, -1))
+        changed = self._free[inner] != g.free
+        if not np.array_equal(self._h[inner], g.heights):
+            changed |= self._h[inner] != g.heights
+        if not np.array_equal(self._e[inner], g.cost):
+            changed |= self._e[inner] != g.cost
+        return changed
+
+    def _take_cell_changes(self, ys, xs, seeds: list, cells_y: list, cells_x: list) -> None:
+        """Copy the changed cells (padded rows ``ys``, columns ``xs``) from the grid and
+        recompute their edge costs; appends the raise-wave seeds (cells whose parent edge got
+        dearer, newly blocked cells) and the changed region's corners to the lists."""
+        g = self.grid
+        H, W = self._shape
+        self._free[ys, xs] = g.free[ys - 1, xs - 1]
+        self._h[ys, xs] = g.heights[ys - 1, xs - 1]
+        self._e[ys, xs] = g.cost[ys - 1, xs - 1]
+        ry0, ry1 = max(ys.min() - 2, 0), min(ys.max() + 3, H + 2)
+        rx0, rx1 = max(xs.min() - 2, 0), min(xs.max() + 3, W + 2)
+        old = [c[ry0:ry1, rx0:rx1].copy() for c in self._cost]
+        self._edge_costs(ry0, ry1, rx0, rx1)
+        par = self._parent
+        for o, (dx, dy) in enumerate(ORIENTATIONS):
+            iy, ix = np.nonzero(self._cost[o][ry0:ry1, rx0:rx1] > old[o])
+            if len(iy) == 0:
+                continue
+            iy = iy + ry0
+            ix = ix + rx0
+            # the edge's first cell relies on it if its parent step runs along the edge;
+            # the second cell if its parent step runs back along it
+            a = par[iy, ix] == _FWD[o]
+            seeds.append(np.stack([iy[a], ix[a]], 1))
+            jy, jx = iy + dy, ix + dx
+            b = par[jy, jx] == _BWD[o]
+            seeds.append(np.stack([jy[b], jx[b]], 1))
+        cells_y.append(np.array([ry0, ry1 - 1]))
+        cells_x.append(np.array([rx0, rx1 - 1]))
+        # newly blocked cells always lose their value
+        nb = ~self._free[ys, xs]
+        seeds.append(np.stack([ys[nb], xs[nb]], 1))
+
+    def _lower_wave(self, allys: np.ndarray, allxs: np.ndarray, invalid: np.ndarray,
+                    eff: list) -> None:
+        """Reset the ``invalid`` cells, give the new goals ``eff`` their zero, and sweep the
+        bounding window of the cells ``allys, allxs`` (grown while its border improves)."""
         if len(allys) == 0:
-            return st
+            return
+        st = self.stats
+        d = self._d
+        H, W = self._shape
         win = [max(int(allys.min()) - 2, 0), min(int(allys.max()) + 3, H + 2),
                max(int(allxs.min()) - 2, 0), min(int(allxs.max()) + 3, W + 2)]
         y0, y1, x0, x1 = win
@@ -284,7 +306,6 @@ class DistanceField:
         # |now - before| is NaN where both are inf, so those do not count as changed
         with np.errstate(invalid="ignore"):
             st.changed = int(np.count_nonzero(np.abs(d[y0:y1, x0:x1] - before) > 1e-9))
-        return st
 
     # -- internals ---------------------------------------------------------------------------
     def _check_goals(self, goals) -> np.ndarray:
@@ -331,10 +352,11 @@ class DistanceField:
         st.changed = int(np.isfinite(self._d).sum())
 
     def _seed_open_field(self) -> bool:
-        """Full recompute shortcut for a grid without extra costs: start from the closed-form octile distance of the empty grid, keep every
-        cell whose straight-then-diagonal chain to its goal is intact in the real grid (those
-        values are exact: realizable, and a lower bound), and sweep only the rest, whose
-        lines start dirty. Returns False when the shortcut does not apply."""
+        """Full recompute shortcut for a grid without extra costs: start from the closed-form
+        octile distance of the empty grid, keep every cell whose straight-then-diagonal chain
+        to its goal is intact in the real grid (those values are exact: realizable, and a
+        lower bound), and sweep only the rest, whose lines start dirty. Returns False when the
+        shortcut does not apply."""
         free = self._free
         goals = [c for c in self._goal_cells if free[c]]
         # (height limits only remove edges, so the empty grid's distance stays a lower

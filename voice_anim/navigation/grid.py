@@ -28,6 +28,7 @@ def octile(dx, dy):
     ax, ay = np.abs(dx), np.abs(dy)
     return np.maximum(ax, ay) + (SQRT2 - 1.0) * np.minimum(ax, ay)
 
+
 class Grid:
     """Free mask, ground heights and extra cost per grid point.
 
@@ -155,6 +156,7 @@ class Grid:
                 self.origin[1] + cell[1] * self.cell_size)
 
     def in_bounds(self, cell) -> bool:
+        """True when grid point (x, y) lies inside the grid."""
         return 0 <= cell[0] < self.width and 0 <= cell[1] < self.height
 
     @property

@@ -5,7 +5,7 @@ character's position and status and the commands it received, plus which obstacl
 from which frame; :func:`run_report` turns that into one :class:`CharacterReport` per character:
 
 * path length on the ground (metres, 3D: the ramp counts);
-* the frames it arrived somewhere (the status turning to "arrived at ...");
+* the frames it arrived somewhere (its state code turning to ``NavState.ARRIVED``);
 * the commands it got (a command goes to the characters selected once it has been applied, so
   "select character two" counts for character 2);
 * the closest approach to every other character (centre to centre) and to any obstacle that
@@ -17,6 +17,8 @@ import math
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+
+from .model import NavState
 
 __all__ = ["ObstacleSpan", "CharacterTrack", "CharacterReport", "run_report", "describe",
            "box_distance"]
@@ -36,17 +38,25 @@ class ObstacleSpan:
 
 @dataclass
 class CharacterTrack:
-    """What the simulation recorded for one character."""
+    """What the simulation recorded for one character, one entry per frame.
+
+    ``statuses`` are the display texts (``CharacterState.status``); ``states`` the codes
+    (``CharacterState.state``, a :class:`NavState` or its value). A track recorded without
+    codes (``states`` None) has them derived from the texts, as older recordings did."""
 
     name: str
     frames: np.ndarray                # (N,) int
     positions: np.ndarray             # (N, 3)
     statuses: list[str] = field(default_factory=list)
     commands: list[tuple[int, dict]] = field(default_factory=list)
+    states: list[NavState | str | None] | None = None
 
 
 @dataclass
 class CharacterReport:
+    """What one character did over a run (see the module docstring); :meth:`to_dict` gives
+    the JSON form the scene stores, :meth:`lines` the printed summary."""
+
     name: str
     number: int
     frames: int
@@ -60,6 +70,8 @@ class CharacterReport:
     final_status: str
 
     def to_dict(self) -> dict:
+        """The report as JSON-ready data: infinite distances become None, floats round to
+        4 places, arrivals become lists and commands ``{"frame", "command"}`` dicts."""
         d = asdict(self)
         for key in ("closest_character", "closest_obstacle", "path_length"):
             d[key] = None if math.isinf(d[key]) else round(float(d[key]), 4)
@@ -99,19 +111,28 @@ def box_distance(points: np.ndarray, center, size, angle: float) -> np.ndarray:
     return outside + inside
 
 
-def _arrivals(frames, statuses) -> list[tuple[int, str]]:
-    out, before = [], ""
-    for frame, status in zip(frames, statuses):
-        status = status or ""
-        if status.startswith("arrived") and not before.startswith("arrived"):
+def _codes(track: CharacterTrack) -> list[NavState | None]:
+    """The track's state code per frame (None where none was recorded)."""
+    return [None if s is None else NavState(s) for s in (track.states or [])]
+
+
+def _arrivals(frames, statuses, codes) -> list[tuple[int, str]]:
+    """(frame, where) each time the code turns to ARRIVED; ``where`` is the display text
+    after "arrived at " (the goal, with any note on it)."""
+    out, before = [], None
+    # statuses and codes are optional: a track without them (or cut short) has no arrivals
+    for frame, status, code in zip(frames, statuses, codes, strict=False):
+        if code is NavState.ARRIVED and before is not NavState.ARRIVED:
+            status = status or ""
             where = status.split(" at ", 1)[1] if " at " in status else status
             out.append((int(frame), where))
-        before = status
+        before = code
     return out
 
 
 def run_report(tracks: list[CharacterTrack], obstacles: list[ObstacleSpan]) -> list[CharacterReport]:
-    """One report per track, in order (the character numbers are 1-based positions)."""
+    """One :class:`CharacterReport` per track, in order (the character numbers are 1-based
+    positions). ``obstacles`` are the boxes with the frames they stood in the scene."""
     reports = []
     for number, track in enumerate(tracks, 1):
         frames = np.asarray(track.frames, dtype=int)
@@ -146,7 +167,7 @@ def run_report(tracks: list[CharacterTrack], obstacles: list[ObstacleSpan]) -> l
 
         reports.append(CharacterReport(
             name=track.name, number=number, frames=len(frames), path_length=length,
-            arrivals=_arrivals(frames, track.statuses), commands=list(track.commands),
+            arrivals=_arrivals(frames, track.statuses, _codes(track)), commands=list(track.commands),
             closest_character=best_c, closest_character_name=best_c_name,
             closest_obstacle=best_o, closest_obstacle_name=best_o_name,
             final_status=(track.statuses[-1] if track.statuses else "") or "idle"))

@@ -6,11 +6,17 @@ push-to-talk key, plus the URL and checksum the "Download speech model" operator
 registration: the input-device list is read lazily, cached, and refreshed on demand, and it
 holds a single explanatory item when PortAudio or an input device is missing.
 """
+import textwrap
+
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, StringProperty
 from bpy.types import AddonPreferences, Operator
 
 from .. import __package__ as base_package
+from ..voice_anim.errors import VoiceAnimError
+from ..voice_anim.voice import download
+from ..voice_anim.voice.sources import input_devices_error, list_input_devices
+from .voice.model_paths import models_dir
 
 ENGINES = (
     ('POCKETSPHINX', "PocketSphinx", "Offline, no download: English, and Korean read in English "
@@ -52,14 +58,13 @@ class InputDevices:
         self.reason = ""   # why the list is empty, or ""
 
     def refresh(self):
-        from ..voice_anim.errors import VoiceAnimError
-
+        """Probe PortAudio again; returns the new enum items (one 'NONE' item explaining why
+        when there is no device) and sets :attr:`reason`."""
         devices, reason = [], ""
         try:
-            from ..voice_anim.voice import speech
-            devices = list(speech.list_input_devices())
+            devices = list(list_input_devices())
             if not devices:
-                reason = speech.input_devices_error()
+                reason = input_devices_error()
         except (ImportError, VoiceAnimError, OSError) as err:
             reason = str(err) or type(err).__name__
         except Exception as err:  # shown to the user, so a broken listing never breaks the UI
@@ -77,6 +82,7 @@ class InputDevices:
         return self.items
 
     def enum_items(self):
+        """The cached enum items, probing PortAudio on first use."""
         return self.items if self.items is not None else self.refresh()
 
 
@@ -88,6 +94,8 @@ def _input_device_items(_prefs, _context):
     return input_devices.enum_items()
 
 
+# The add-on's per-user voice settings (Preferences > Add-ons > Voice Anim). A comment, not a
+# docstring: Blender would take a docstring as the class's RNA description.
 class VOICEANIM_AP_preferences(AddonPreferences):
     bl_idname = base_package
 
@@ -120,8 +128,6 @@ class VOICEANIM_AP_preferences(AddonPreferences):
                                  "zip (hex); the download is rejected when it differs")
 
     def draw(self, context):
-        from ..voice_anim.voice import download
-
         layout = self.layout
         col = layout.column()
         col.use_property_split = True
@@ -150,7 +156,6 @@ class VOICEANIM_AP_preferences(AddonPreferences):
         sub.prop(self, "model_url", text="URL")
         sub.prop(self, "model_sha256", text="SHA-256")
         sub.label(text=f"Default: {download.DEFAULT_MODEL_URL}")
-        from .voice.model_download import models_dir
         folder = models_dir()
         installed = [p.name for p in download.installed_models(folder)]
         box.label(text=f"Models folder: {folder}", icon='FILE_FOLDER')
@@ -159,7 +164,6 @@ class VOICEANIM_AP_preferences(AddonPreferences):
 
 
 def _wrap(text, width=90):
-    import textwrap
     return textwrap.wrap(text, width) or [""]
 
 

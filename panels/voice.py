@@ -1,18 +1,23 @@
 """The "Voice" sub-panel: listening state, input level, last text, history, typed commands.
 
-It only reads state: the main-thread timer in ``operators/voice.py`` writes
-``Scene.voice_anim.voice``, and the dependency check is cached (``operators.voice.listening.dependency_check``):
-drawing never imports vosk, and imports sounddevice at most once, to list the input devices.
+It only reads state: the main-thread timer in ``operators/voice/listening.py`` writes
+``Scene.voice_anim.voice``, and the dependency check is cached
+(``operators.voice.listening.dependency_check``): drawing never imports vosk, and imports
+sounddevice at most once, to list the input devices.
 The Talk button toggles (Blender buttons cannot report being held); holding the push-to-talk
 key works through the modal key listener that Start Listening runs in Push to Talk mode.
 """
 from __future__ import annotations
 
 import json
+import textwrap
 
 import bpy
 from bpy.types import Panel, UIList
 
+from ..operators.preferences import get_preferences
+from ..operators.voice.listening import controller, dependency_check
+from ..operators.voice.model_download import downloads
 from .main import VoiceAnimPanel
 
 
@@ -36,16 +41,14 @@ class VOICEANIM_UL_voice_history(UIList):
             row.label(text=item.note or "", icon=icon)
 
 
+# The Voice sub-panel (see the module docstring). A comment, not a docstring: Blender would
+# show a docstring as the panel's tooltip.
 class VOICEANIM_PT_voice(VoiceAnimPanel, Panel):
     bl_label = "Voice"
     bl_parent_id = "VOICEANIM_PT_main"
     bl_order = 4
 
     def draw(self, context):
-        from ..operators.voice.model_download import downloads
-        from ..operators.preferences import get_preferences
-        from ..operators.voice.listening import controller, dependency_check
-
         layout = self.layout
         prefs = get_preferences(context)
         settings = context.scene.voice_anim.voice
@@ -119,7 +122,6 @@ class VOICEANIM_PT_voice(VoiceAnimPanel, Panel):
 
 
 def _wrap(text: str, width: int = 48) -> list[str]:
-    import textwrap
     return textwrap.wrap(text, width) or [""]
 
 

@@ -1,1 +1,1 @@
-"""Blender side of voice: listening, typed commands and the speech-model download."""
+"""Blender side of voice: listening, typed commands, the speech-model download and its paths."""

@@ -19,6 +19,7 @@ from __future__ import annotations
 import atexit
 import importlib.util
 import json
+import math
 import os
 import queue
 import threading
@@ -28,10 +29,16 @@ from bpy.app.handlers import persistent
 from bpy.props import EnumProperty, StringProperty
 from bpy.types import Operator
 
+from ...voice_anim.errors import DependencyMissing, SpeechError, VoiceAnimError
+from ...voice_anim.motion import library
+from ...voice_anim.voice import speech
+from ...voice_anim.voice.grammar import load_grammar, spoken_form
+from ..command_queue import push_command
+from ..navigation.clips import clip_keyword
+from ..preferences import get_preferences, input_devices
 from . import model_download
 from .model_download import tag_ui_redraw as _tag_redraw
-from ..command_queue import push_command
-from ..preferences import get_preferences
+from .model_paths import default_model_path
 from .props import add_history
 
 DRAIN_INTERVAL = 0.02  # seconds between timer runs while listening (a drain costs ~0.2 ms)
@@ -57,8 +64,6 @@ def level_meter(rms: float, floor_db: float = -60.0) -> float:
     A linear RMS bar barely moves for speech (about -25 dBFS = 0.06); a dB bar reads like a
     mixer's meter.
     """
-    import math
-
     if rms <= 0.0:
         return 0.0
     return max(0.0, min(1.0, (20.0 * math.log10(rms) - floor_db) / -floor_db))
@@ -74,10 +79,6 @@ def runtime_vocabulary(scene) -> tuple[list[str], list[str]]:
     (``Action.voice_anim.keyword``, editable in the Motion Library panel). Names longer than
     ``MAX_RUNTIME_WORDS`` spoken words are left out.
     """
-    from ...voice_anim.motion import library
-    from ...voice_anim.voice.grammar import spoken_form
-    from ..navigation.simulate import clip_keyword
-
     def short(name):
         spoken = spoken_form(name)
         return bool(spoken) and len(spoken.split()) <= MAX_RUNTIME_WORDS
@@ -94,11 +95,8 @@ def engine_settings(prefs) -> dict:
     lang = prefs.language.lower()
     model_dir = bpy.path.abspath(prefs.model_dir) if prefs.model_dir else None
     if engine == 'vosk' and not model_dir:
-        from ...voice_anim.voice.speech import default_vosk_model
-        from .model_download import default_model_path
-        model_dir = default_model_path(lang) or default_vosk_model(lang)
+        model_dir = default_model_path(lang) or speech.default_vosk_model(lang)
         if model_dir is None:
-            from ...voice_anim.errors import DependencyMissing
             how = ("press Download Speech Model in the Voice panel, or set "
                    if lang == "en" else "download a vosk model for this language and set ")
             raise DependencyMissing(f"No vosk model for language '{lang}': {how}the Model Folder "
@@ -136,11 +134,8 @@ class ListenSession:
 
     def build(self, spec: dict) -> None:
         """Make recognizer + source + listener and start it (any thread; no bpy here)."""
-        from ...voice_anim.voice import grammar as grammar_mod
-        from ...voice_anim.voice import speech
-
         try:
-            grammar = grammar_mod.load_grammar(spec["options"]["lang"])
+            grammar = load_grammar(spec["options"]["lang"])
             recognizer = speech.make_recognizer(grammar=grammar, **spec["options"])
             recognizer.set_names(spec["names"], spec["clips"])
             if spec["wav"] is not None:
@@ -159,6 +154,7 @@ class ListenSession:
         self.listener = listener
 
     def shut(self) -> None:
+        """Stop the listener and wait for its threads (a model still loading is waited for)."""
         self.cancelled.set()
         if self.starter is not None:
             self.starter.join(STOP_TIMEOUT + 30)  # a model load cannot be interrupted
@@ -187,8 +183,6 @@ class VoiceController:
         user). The recognizer is then built in place when ``wait`` (default: in background
         mode), else on a starter thread; errors found there show in the sidebar status.
         """
-        from ...voice_anim.errors import DependencyMissing, SpeechError
-
         self.stop()
         options = engine_settings(prefs)
         module = "pocketsphinx" if options["engine"] == "pocketsphinx" else "vosk"
@@ -211,7 +205,6 @@ class VoiceController:
         else:
             device = prefs.input_device if prefs.input_device not in ('', 'DEFAULT') else None
             if device == 'NONE':
-                from ..preferences import input_devices
                 raise DependencyMissing(input_devices.reason or "no audio input device")
             spec["device"] = int(device) if device is not None and device.isdigit() else device
         mode = 'push_to_talk' if prefs.mode == 'PUSH_TO_TALK' else 'continuous'
@@ -257,6 +250,7 @@ class VoiceController:
         return True
 
     def set_talking(self, talking: bool) -> None:
+        """Push-to-talk: whether the listener takes in speech (kept for a loading session)."""
         session = self.session
         if session is not None:
             session.talking = bool(talking)  # applied when a loading listener is ready
@@ -380,8 +374,6 @@ class VOICEANIM_OT_start_listening(Operator):
     _session = None  # the session this key listener serves
 
     def execute(self, context):
-        from ...voice_anim.errors import VoiceAnimError
-
         prefs = get_preferences(context)
         settings = context.scene.voice_anim.voice
         try:
@@ -481,9 +473,6 @@ class VOICEANIM_OT_send_text_command(Operator):
                          "command field", options={'SKIP_SAVE'})
 
     def execute(self, context):
-        from ...voice_anim.voice import grammar as grammar_mod
-        from ...voice_anim.errors import VoiceAnimError
-
         scene = context.scene
         settings = scene.voice_anim.voice
         text = (self.text or settings.typed_command).strip()
@@ -491,7 +480,7 @@ class VOICEANIM_OT_send_text_command(Operator):
             self.report({'WARNING'}, "Type a command first, e.g. " + _examples())
             return {'CANCELLED'}
         try:
-            grammar = grammar_mod.load_grammar(get_preferences(context).language.lower())
+            grammar = load_grammar(get_preferences(context).language.lower())
         except VoiceAnimError as err:
             return _report_error(self, context, err)
         names, clips = runtime_vocabulary(scene)
@@ -534,8 +523,8 @@ class DependencyCheck:
         self._key = None  # the preferences the problems were found for
 
     def check(self, prefs) -> list[str]:
-        from ..preferences import input_devices
-
+        """The problems for these preferences (engine not installed, no vosk model, no input
+        device), probed now and cached."""
         problems = []
         engine, lang = prefs.engine, prefs.language
         if engine == 'POCKETSPHINX' and not _importable("pocketsphinx"):
@@ -554,6 +543,8 @@ class DependencyCheck:
         return problems
 
     def get(self, prefs) -> list[str]:
+        """The cached problems, checked again only when engine, language or model folder
+        changed (the panel calls this on every redraw)."""
         key = (prefs.engine, prefs.language, prefs.model_dir)
         if self.problems is None or key != self._key:
             self.check(prefs)
@@ -565,13 +556,7 @@ dependency_check = DependencyCheck()
 
 
 def _default_vosk_model(lang: str) -> str | None:
-    from .model_download import default_model_path
-    try:
-        from ...voice_anim.voice.speech import default_vosk_model
-        packaged = default_vosk_model(lang)
-    except ImportError:
-        packaged = None
-    return default_model_path(lang) or packaged
+    return default_model_path(lang) or speech.default_vosk_model(lang)
 
 
 def _importable(name: str) -> bool:
@@ -590,8 +575,6 @@ class VOICEANIM_OT_check_voice_dependencies(Operator):
     bl_options = {'REGISTER'}
 
     def execute(self, context):
-        from ..preferences import input_devices
-
         input_devices.refresh()
         problems = dependency_check.check(get_preferences(context))
         for problem in problems:
@@ -613,6 +596,8 @@ _register_classes, _unregister_classes = bpy.utils.register_classes_factory(clas
 
 
 def register():
+    """Register the voice operators and the download operators, and the handlers that stop
+    listening before a file loads and at exit."""
     model_download.register()  # the download operators belong to this feature
     _register_classes()
     bpy.app.handlers.load_pre.append(_stop_before_load)
@@ -620,6 +605,7 @@ def register():
 
 
 def unregister():
+    """Stop listening and any download, then unregister what :func:`register` registered."""
     controller.stop()
     atexit.unregister(_stop_at_exit)
     if _stop_before_load in bpy.app.handlers.load_pre:

@@ -6,12 +6,13 @@ main thread that mirrors its progress into the window manager's progress indicat
 sidebar and reports the outcome (so the UI never freezes on a 40 MB download), or synchronously
 in background mode (``blender -b``, the bpy module, scripts), where no timer would ever fire.
 
-Models go to ``bpy.utils.extension_path_user(<package>, path="models", create=True)``, which
-survives extension updates. The worker only touches files and its own fields; every bpy call is
+Models go to the extension's user folder (:func:`.model_paths.models_dir`), which survives
+extension updates. The worker only touches files and its own fields; every bpy call is
 on the main thread. The worker is cancelled and joined on unregister.
 """
 from __future__ import annotations
 
+import textwrap
 import threading
 from pathlib import Path
 
@@ -19,36 +20,19 @@ import bpy
 from bpy.props import BoolProperty
 from bpy.types import Operator
 
-from ... import __package__ as base_package
+from ...voice_anim.errors import VoiceAnimError
+from ...voice_anim.voice import download
 from ..preferences import get_preferences
+from .model_paths import (
+    default_model_path,  # noqa: F401 - re-exported for scripts and tests
+    models_dir,
+)
 
 POLL_INTERVAL = 0.1  # seconds between progress updates on the main thread
 
 
-def models_dir() -> Path:
-    """The extension's user folder for speech models (created when missing)."""
-    return Path(bpy.utils.extension_path_user(base_package, path="models", create=True))
-
-
-def default_model_path(lang: str) -> str | None:
-    """The downloaded vosk model for ``lang`` ('en', 'ko'...), or None when there is none."""
-    from ...voice_anim.voice import download
-
-    folder = models_dir()
-    if lang == "en":
-        path = folder / download.DEFAULT_MODEL_NAME
-        if download.is_vosk_model(path):
-            return str(path)
-    for path in download.installed_models(folder):
-        if f"-{lang}-" in path.name or path.name.endswith(f"-{lang}"):
-            return str(path)
-    return None
-
-
 def download_source(prefs) -> tuple[str, str | None]:
     """(URL, SHA-256) from the preferences, falling back to the core's defaults."""
-    from ...voice_anim.voice import download
-
     url = prefs.model_url.strip() or download.DEFAULT_MODEL_URL
     sha256 = prefs.model_sha256.strip()
     if not sha256 and url == download.DEFAULT_MODEL_URL:
@@ -71,8 +55,6 @@ class DownloadJob:
                                        daemon=True)
 
     def _run(self):
-        from ...voice_anim.voice import download
-
         try:
             self.result = download.install_model(self.folder, self.url, self.sha256,
                                                  progress=self._on_progress, cancel=self.cancel)
@@ -185,7 +167,6 @@ def _notify(message: str, failed: bool) -> None:
 
 
 def _wrap(text: str, width: int = 80) -> list[str]:
-    import textwrap
     return textwrap.wrap(text, width) or [""]
 
 
@@ -206,7 +187,7 @@ def tag_ui_redraw():
 
 
 class VOICEANIM_OT_download_model(Operator):
-    """Download the small English vosk speech model (about 40 MB), verify its checksum and unpack it into the extension's user folder"""
+    """Download the small English vosk speech model (about 40 MB), verify its checksum and unpack it into the extension's user folder"""  # noqa: E501 - the tooltip, one line
 
     bl_idname = "voiceanim.download_model"
     bl_label = "Download Speech Model"
@@ -220,9 +201,6 @@ class VOICEANIM_OT_download_model(Operator):
                                           "background mode)")
 
     def execute(self, context):
-        from ...voice_anim.voice import download
-        from ...voice_anim.errors import VoiceAnimError
-
         if downloads.running:
             self.report({'WARNING'}, "A speech model download is already running: "
                                      + downloads.job.describe())
@@ -247,9 +225,6 @@ class VOICEANIM_OT_download_model(Operator):
         return {'FINISHED'}
 
     def _run_here(self, context, url, sha256, folder):
-        from ...voice_anim.voice import download
-        from ...voice_anim.errors import VoiceAnimError
-
         wm = context.window_manager
         wm.progress_begin(0, 1000)
         last = [None]
@@ -296,10 +271,12 @@ _register_classes, _unregister_classes = bpy.utils.register_classes_factory(clas
 
 
 def register():
+    """Register the download and cancel operators."""
     _register_classes()
 
 
 def unregister():
+    """Cancel and join a running download, remove its timer, unregister the operators."""
     downloads.cancel()
     if bpy.app.timers.is_registered(poll_timer):
         bpy.app.timers.unregister(poll_timer)

@@ -1,14 +1,13 @@
 """Voice settings and state: ``Scene.voice_anim.voice``.
 
 Settings the user edits (the audio source, the typed command field) sit beside the state the
-main-thread timer of ``operators/voice.py`` writes for the sidebar: listening or not, the input
+main-thread timer of ``operators/voice/listening.py`` writes for the sidebar: listening or not, the input
 level, the last recognized text and its confidence, and a short history. Engine, language, model
 folder and device are per-user, so they live in the add-on preferences instead
 (``operators/preferences.py``).
 """
 import bpy
-from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty,
-                       IntProperty, StringProperty)
+from bpy.props import BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 from bpy.types import PropertyGroup
 
 HISTORY_LIMIT = 30  # entries kept in the sidebar history (oldest dropped first)
@@ -33,6 +32,8 @@ class VoiceHistoryItem(PropertyGroup):
     note: StringProperty(name="Note", description="Why it was rejected, when it was")
 
 
+# Scene.voice_anim.voice: the audio source and typed command, and the state the timer writes.
+# A comment, not a docstring: Blender would take a docstring as the RNA description.
 class VoiceSceneSettings(PropertyGroup):
     # -- settings ---------------------------------------------------------------------------
     source: EnumProperty(name="Audio Source", description="Where Start Listening takes audio from",

@@ -56,7 +56,7 @@ class DownloadError(SpeechError):
     """The model could not be downloaded, verified or unpacked. Nothing was changed on disk."""
 
 
-class DownloadCancelled(DownloadError):
+class DownloadCancelled(DownloadError):  # noqa: N818 - public name; a cancel is the user's choice, not an error
     """The user cancelled the download. Nothing was changed on disk."""
 
 

@@ -1,7 +1,8 @@
 """Command grammars: phrase templates with slots, loaded from ``grammars/<lang>.json``.
 
-A grammar maps spoken phrases onto the shared command dicts of issue 5 (``{"action": "turn",
-"direction": "left"}``...). It serves two clients with one table:
+A grammar maps spoken phrases onto the command dicts shared with the planner and the CLI
+(``{"action": "turn", "direction": "left"}``..., listed in ``grammars/README.md``). It serves
+two clients with one table:
 
 * recognizers, which need the closed list of phrases to restrict decoding to
   (:meth:`Grammar.phrases`, :meth:`Grammar.words`);
@@ -111,8 +112,8 @@ class Grammar:
                 choices = [list(values.get(s, {}).items()) for s in slots]
                 for combo in itertools.product(*choices):
                     text = template
-                    filled = dict(zip(slots, (v for _, v in combo)))
-                    for slot, (spoken, _) in zip(slots, combo):
+                    filled = dict(zip(slots, (v for _, v in combo), strict=True))
+                    for slot, (spoken, _) in zip(slots, combo, strict=True):
                         text = text.replace("{" + slot + "}", spoken, 1)
                     phrase = self.normalize(text)
                     if not phrase or phrase in table:

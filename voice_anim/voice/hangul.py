@@ -19,14 +19,15 @@ keywords joined at run time):
 * ㅎ between voiced sounds is weakened to nothing (천천히 -> 천처니, 전화 -> 저놔);
 * a second variant uses the other choice where ARPAbet has two plausible phones
   (ㅓ AH/AO, ㄹ R/L, ㅡ UH/IH, ㅚ W EH/W EY, lenis voiced/voiceless, ㅎ kept between
-  voiced sounds).
-  On the 3 Korean tuning voices of bench/bench_speech.py: one variant 41/78 commands, two
-  66/78, the weakened ㅎ 70/78.
+  voiced sounds). With one variant per word many Korean commands go unrecognized
+  (docs/tuning.md, G2P_VARIANTS).
 
 Digits are read as Sino-Korean numbers (2 -> 이). Characters that are neither Hangul nor
 digits make :func:`pronounce` return [] (the caller can try an English dictionary).
 """
 from __future__ import annotations
+
+import itertools
 
 _S_BASE, _S_END = 0xAC00, 0xD7A3
 _N_MEDIAL, _N_FINAL = 21, 28
@@ -96,7 +97,7 @@ def _surface(word: str) -> list[list[str]] | None:
     if not text or not all(_S_BASE <= ord(c) <= _S_END for c in text):
         return None
     syl = [list(decompose(c)) for c in text]
-    for a, b in zip(syl, syl[1:]):
+    for a, b in itertools.pairwise(syl):
         fin, nxt = a[2], b[0]
         if not fin:
             continue

@@ -4,14 +4,14 @@ Sub-modules register in the explicit order below and unregister in reverse (as R
 Each sub-module exposes ``register()`` and ``unregister()``. Errors are never swallowed: a
 failing register raises, after undoing what was registered so far.
 """
-from .ordering import register_in_order, unregister_in_reverse
-from . import preferences, command_queue, properties
+from . import command_queue, preferences, properties
+from .motion import character, retarget
 from .motion import props as props_retarget
 from .navigation import props as props_nav
-from .voice import props as props_voice
-from .motion import character, retarget
-from .navigation import simulate, scene_setup
+from .navigation import scene_setup, simulate
+from .ordering import register_in_order, unregister_in_reverse
 from .voice import listening as voice
+from .voice import props as props_voice
 
 _modules = (
     preferences,

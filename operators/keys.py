@@ -11,10 +11,17 @@ use the slotted API when it exists and the legacy ``action.fcurves`` otherwise, 
 never care which Blender they run in:
 
 * :func:`new_action` makes an Action (Blender adds ``.001`` suffixes on name collisions, so
-  nothing existing is overwritten) and, on 4.4+, one Object slot for it.
-* :func:`write_fcurves` / :func:`read_fcurves` move ``(frames, values)`` arrays in and out.
+  nothing existing is overwritten) and, on 4.4+, one Object slot for it;
+  :func:`new_object_action` also makes it an object's active action, ready for keys.
+* :func:`write_fcurves` / :func:`read_fcurves` move ``(frames, values)`` arrays in and out
+  (:func:`read_fcurves` samples at given frames; :func:`read_keys` / :func:`object_keys` return
+  the keys as stored); :func:`insert_key` adds one key per channel (live recording).
+* :func:`curve_keys` / :func:`set_key_values` read and rewrite the key values of existing
+  curves in place (frames unchanged).
 * :func:`assign_action` and :func:`push_to_nla` hang an Action on an object (active action, or
-  an NLA track + strip), setting the slot where the Blender version has slots.
+  an NLA track + strip), setting the slot where the Blender version has slots;
+  :func:`object_slot`, :func:`slot_handle`, :func:`slot_by_handle` and :func:`set_action` let
+  callers remember an object's action with its slot and put both back.
 """
 from __future__ import annotations
 
@@ -25,15 +32,26 @@ __all__ = [
     "INTERPOLATION",
     "HAS_SLOTS",
     "new_action",
+    "new_object_action",
     "action_slot",
     "channelbag",
     "action_fcurves",
     "ensure_fcurves",
     "write_fcurves",
+    "insert_key",
+    "read_fcurve",
     "read_fcurves",
+    "read_keys",
+    "object_keys",
+    "curve_keys",
+    "set_key_values",
     "fcurve_index",
     "fcurve_frame_range",
     "assign_action",
+    "set_action",
+    "object_slot",
+    "slot_handle",
+    "slot_by_handle",
     "push_to_nla",
 ]
 
@@ -49,6 +67,15 @@ def new_action(name: str, slot_name: str | None = None, id_type: str = 'OBJECT')
     action = bpy.data.actions.new(name)
     if HAS_SLOTS:
         action.slots.new(id_type=id_type, name=slot_name or name)
+    return action
+
+
+def new_object_action(obj, name: str):
+    """A new Action ``name`` made the active action of ``obj``, ready for keys: on 4.4+ with a
+    slot named after ``obj`` (assigned) and its layer, strip and channel bag."""
+    action = new_action(name, slot_name=obj.name)
+    assign_action(obj, action)
+    channelbag(action)
     return action
 
 
@@ -98,12 +125,14 @@ def _group(container, name):
     return group if group is not None else container.groups.new(name)
 
 
+def _container(action, slot=None, ensure: bool = True):
+    """What holds the F-curves: the slot's channel bag on 4.4+, the action itself before."""
+    return channelbag(action, slot, ensure=ensure) if HAS_SLOTS else action
+
+
 def ensure_fcurves(action, data_path: str, index_count: int, group: str | None = None, slot=None):
     """The ``index_count`` F-curves of ``data_path`` (indices 0..n-1), created if missing."""
-    if HAS_SLOTS:
-        container = channelbag(action, slot, ensure=True)
-    else:
-        container = action
+    container = _container(action, slot)
     curves = []
     grp = _group(container, group)
     for index in range(index_count):
@@ -150,6 +179,33 @@ def write_fcurves(action, data_path: str, index_count: int, frames, values, grou
         points.foreach_set("interpolation", ipo)
         fcurve.update()
     return curves
+
+
+def insert_key(action, data_path: str, frame: float, values, group: str | None = None, slot=None,
+               interpolation: str = 'LINEAR') -> None:
+    """One key per channel of ``data_path`` at ``frame`` (``values[i]`` on index ``i``).
+
+    For recording a few keys at a time (a live run keys each frame as it plays); bulk writes go
+    through :func:`write_fcurves`. A curve made here gets ``group``; existing ones keep theirs.
+    """
+    container = _container(action, slot)
+    for index, value in enumerate(values):
+        fcurve = container.fcurves.find(data_path, index=index)
+        if fcurve is None:
+            fcurve = container.fcurves.new(data_path, index=index)
+            grp = _group(container, group)
+            if grp is not None:
+                fcurve.group = grp
+        key = fcurve.keyframe_points.insert(frame, float(value), options={'FAST'})
+        key.interpolation = interpolation
+
+
+def _key_co(fcurve) -> np.ndarray:
+    """The keys of ``fcurve`` as a flat float64 ``[frame0, value0, frame1, ...]`` array."""
+    points = fcurve.keyframe_points
+    co = np.empty(2 * len(points))
+    points.foreach_get("co", co)
+    return co
 
 
 def fcurve_frame_range(fcurves) -> tuple[float, float] | None:
@@ -221,6 +277,82 @@ def read_fcurves(action, data_path: str, index_count: int, frames, default=0.0, 
         fcurve = curves.get(index)
         out[:, index] = read_fcurve(fcurve, frames) if fcurve is not None else defaults[index]
     return out
+
+
+def read_keys(action, data_path: str, index_count: int, slot=None) -> tuple[np.ndarray, np.ndarray]:
+    """The stored keys of ``data_path[0..index_count-1]``: frames ``(K,)`` and values
+    ``(K, index_count)`` (the curves must exist and have keys on the same frames; the frames are
+    those of the last index). ``slot`` defaults to the action's first slot."""
+    container = _container(action, slot, ensure=False)
+    frames, columns = None, []
+    for index in range(index_count):
+        fcurve = container.fcurves.find(data_path, index=index) if container is not None else None
+        if fcurve is None:
+            raise KeyError(f"{action.name}: no F-curve {data_path}[{index}]")
+        co = _key_co(fcurve)
+        frames = co[0::2]
+        columns.append(co[1::2])
+    return frames, np.stack(columns, axis=1)
+
+
+def object_keys(obj, data_path: str, index_count: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`read_keys` of ``obj``'s active action, in the slot ``obj`` plays."""
+    action = obj.animation_data.action
+    return read_keys(action, data_path, index_count, object_slot(obj, action))
+
+
+def curve_keys(action, data_path: str, slot=None) -> dict:
+    """``{array_index: (frames, values)}`` of every F-curve of ``data_path`` (float64 arrays)."""
+    out = {}
+    for fcurve in action_fcurves(action, slot):
+        if fcurve.data_path == data_path:
+            co = _key_co(fcurve)
+            out[fcurve.array_index] = (co[0::2], co[1::2])
+    return out
+
+
+def set_key_values(action, data_path: str, values: dict, slot=None) -> None:
+    """Overwrite the key values of existing curves of ``data_path`` in place: ``values`` maps an
+    array index to one value per key (frames and interpolation stay)."""
+    for fcurve in action_fcurves(action, slot):
+        if fcurve.data_path == data_path and fcurve.array_index in values:
+            co = _key_co(fcurve)
+            co[1::2] = values[fcurve.array_index]
+            fcurve.keyframe_points.foreach_set("co", co)
+            fcurve.update()
+
+
+def object_slot(obj, action=None):
+    """The slot ``obj`` plays (of ``action`` when given: ``None`` unless it is ``obj``'s active
+    action); always ``None`` before Blender 4.4."""
+    ad = obj.animation_data
+    if not HAS_SLOTS or ad is None:
+        return None
+    if action is not None and ad.action != action:
+        return None
+    return ad.action_slot
+
+
+def slot_handle(slot) -> int | None:
+    """A slot's handle (stable while the action lives), to find it again; ``None`` for no slot."""
+    return slot.handle if slot is not None else None
+
+
+def slot_by_handle(action, handle: int | None):
+    """The slot of ``action`` with ``handle``, or ``None`` (no such slot, or before 4.4)."""
+    if not HAS_SLOTS or action is None or handle is None:
+        return None
+    return next((slot for slot in action.slots if slot.handle == handle), None)
+
+
+def set_action(obj, action, slot=None):
+    """Make ``action`` (or nothing) the active action of ``obj``, playing ``slot`` when one is
+    given (4.4+); unlike :func:`assign_action`, no slot is picked or made otherwise."""
+    ad = obj.animation_data or obj.animation_data_create()
+    ad.action = action
+    if HAS_SLOTS and action is not None and slot is not None:
+        ad.action_slot = slot
+    return ad
 
 
 def assign_action(obj, action):

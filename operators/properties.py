@@ -9,8 +9,8 @@ from bpy.props import PointerProperty
 from bpy.types import PropertyGroup
 
 from .command_queue import VoiceAnimCommandQueue
+from .motion.props import ClipActionSettings, RetargetSceneSettings, RigObjectSettings
 from .navigation.props import NavObjectSettings, NavSceneSettings
-from .motion.props import ClipActionSettings, RigObjectSettings, RetargetSceneSettings
 from .voice.props import VoiceSceneSettings
 
 

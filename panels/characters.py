@@ -2,7 +2,14 @@
 import bpy
 from bpy.types import Panel, UIList
 
+from ..operators.motion.clip_io import active_clip
+from ..operators.navigation import scene_io
+from ..voice_anim.navigation.model import NavState
 from .main import VoiceAnimPanel
+
+# States shown with a warning icon: the character cannot do what it was told.
+PROBLEM_STATES = {s.value for s in (NavState.UNREACHABLE, NavState.GOAL_GONE, NavState.NO_FREE_CELL,
+                                     NavState.BOXED_IN)}
 
 
 def _clip_label(obj) -> str:
@@ -10,14 +17,12 @@ def _clip_label(obj) -> str:
     nav = obj.voice_anim.nav
     if nav.clip:
         return nav.clip
-    from ..operators.motion.retarget import active_clip
     clip = active_clip(obj) if obj.type == 'ARMATURE' else None
     return clip.name if clip is not None else "-"
 
 
 def _character_ranks(scene) -> dict[str, int]:
     """Object name -> index in command order (character 1 is 0), for the scene's characters."""
-    from ..operators.navigation import scene_io
     return {obj.name: i for i, obj in enumerate(scene_io.characters(scene))}
 
 
@@ -58,8 +63,6 @@ class VOICEANIM_PT_characters(VoiceAnimPanel, Panel):
     bl_order = 1
 
     def draw(self, context):
-        from ..operators.navigation import scene_io
-
         layout = self.layout
         scene = context.scene
         layout.operator("voiceanim.add_character", icon='ADD')
@@ -78,8 +81,8 @@ class VOICEANIM_PT_characters(VoiceAnimPanel, Panel):
             nav = obj.voice_anim.nav
             box.prop(nav, "goal")
             if nav.status:
-                box.label(text=nav.status[:80], icon='ERROR' if "unreachable" in nav.status
-                          or "stuck" in nav.status else 'INFO')
+                box.label(text=nav.status[:80], icon='ERROR' if nav.state in PROBLEM_STATES
+                          else 'INFO')
             if nav.previous_action:
                 box.operator("voiceanim.restore_previous_action", icon='LOOP_BACK')
 

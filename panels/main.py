@@ -5,6 +5,9 @@ Simulate (``bl_order``).
 """
 import bpy
 
+from ..operators.navigation import scene_io
+from ..operators.voice import listening as voice_listening
+
 
 class VoiceAnimPanel:
     """Mixin: where every Voice Anim panel lives."""
@@ -18,12 +21,9 @@ class VOICEANIM_PT_main(VoiceAnimPanel, bpy.types.Panel):
     bl_label = "Voice Anim"
 
     def draw(self, context):
-        from ..operators.navigation import scene_io
-        from ..operators.voice.listening import controller
-
         scene = context.scene
         chars = len(scene_io.characters(scene))
-        listening = controller.listening and scene.voice_anim.voice.listening
+        listening = voice_listening.controller.listening and scene.voice_anim.voice.listening
         row = self.layout.row()
         row.label(text=f"{chars} character{'s' if chars != 1 else ''}", icon='ARMATURE_DATA')
         row.label(text="Listening" if listening else "Not listening",

@@ -8,6 +8,9 @@ joint).
 import bpy
 from bpy.types import Panel, UIList
 
+from ..operators.motion.clip_io import RETARGETED_PROP, active_clip, clip_metrics
+from ..operators.navigation.clips import IN_PLACE_PROP, clip_keyword
+from ..operators.navigation.session import NAVIGATION_PROP
 from .main import VoiceAnimPanel
 
 
@@ -17,7 +20,6 @@ def _is_character(obj) -> bool:
 
 def _draw_metrics(layout, obj) -> None:
     """Quality of the clip that plays (stored on its Action when it was retargeted)."""
-    from ..operators.motion.retarget import active_clip, clip_metrics
     clip = active_clip(obj)
     m = clip_metrics(clip)
     if not m:
@@ -49,9 +51,7 @@ class VOICEANIM_UL_mapping(UIList):
 def is_clip(action) -> bool:
     """Clips the Motion Library lists: retargeted or built-in clips, or any Action with a keyword
     (not the in-place copies and root keys that navigation runs make)."""
-    from ..operators.motion.retarget import RETARGETED_PROP
-    from ..operators.navigation.simulate import IN_PLACE_PROP, clip_keyword
-    if action.get(IN_PLACE_PROP) or action.get("voice_anim_navigation"):
+    if action.get(IN_PLACE_PROP) or action.get(NAVIGATION_PROP):
         return False
     return bool(action.get(RETARGETED_PROP) or action.get("voice_anim_library")
                 or clip_keyword(action))

@@ -1,6 +1,7 @@
 """The "Scene" sub-panel: grid, obstacles, targets, overlay; motion settings below it."""
 import bpy
 
+from ..operators.navigation import scene_io
 from .main import VoiceAnimPanel
 
 
@@ -10,8 +11,6 @@ class VOICEANIM_PT_navigation(VoiceAnimPanel, bpy.types.Panel):
     bl_order = 3
 
     def draw(self, context):
-        from ..operators.navigation import scene_io
-
         layout = self.layout
         scene = context.scene
         nav = scene.voice_anim.nav

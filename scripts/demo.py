@@ -83,8 +83,9 @@ def main(argv=None) -> int:
                         help="preview frames to render (0: no renders)")
     args = parser.parse_args(argv)
 
-    from voice_anim.motion import library
+    # The add-on's core from the checkout (sys.path above); imported once the arguments parse.
     from voice_anim.errors import VoiceAnimError
+    from voice_anim.motion import library
     from voice_anim.scenario import load_script
 
     t0 = time.perf_counter()
@@ -124,6 +125,8 @@ def main(argv=None) -> int:
 def _run(script, work: Path, renders: int, t0: float) -> dict:
     profile = work / "profile"
     os.environ["BLENDER_USER_RESOURCES"] = str(profile)
+    # build, bpy, addon_utils and demo_scene load only now: bpy reads BLENDER_USER_RESOURCES
+    # when it starts, so the isolated profile must be set first.
     import build
 
     zips = build.build(ROOT / "dist", ["linux-x64"])

@@ -193,8 +193,8 @@ def queue_commands(bpy, script, log) -> list[dict]:
 # --- pictures --------------------------------------------------------------------------------
 
 def baked_paths(bpy, characters):
-    simulate = _mod("operators.navigation.simulate")
-    return {obj.name: simulate.read_fcurves(obj, "location", 3) for obj in characters}
+    keys = _mod("operators.keys")
+    return {obj.name: keys.object_keys(obj, "location", 3) for obj in characters}
 
 
 def plot_top_view(bpy, script, paths, path: Path, px=600):
@@ -236,7 +236,7 @@ def plot_top_view(bpy, script, paths, path: Path, px=600):
         x, y = to_px(obj.location.x, obj.location.y)
         draw.ellipse([x - 7, y - 7, x + 7, y + 7], fill=(220, 30, 30))
         draw.text((x + 9, y - 6), obj.name, fill=(120, 0, 0))
-    for k, (name, (frames, loc)) in enumerate(paths.items()):
+    for k, (name, (_frames, loc)) in enumerate(paths.items()):
         colour = tuple(int(255 * v) for v in COLOURS[k % len(COLOURS)][:3])
         pts = [to_px(p[0], p[1]) for p in loc]
         if len(pts) > 1:
@@ -314,7 +314,7 @@ def contact_sheet(shots: list[Path], frames: list[int], heard: list[dict], path:
     sheet = Image.new("RGB", (columns * w, rows * h), (255, 255, 255))
     draw = ImageDraw.Draw(sheet)
     previous = 0
-    for k, (i, img) in enumerate(zip(pick, images)):
+    for k, (i, img) in enumerate(zip(pick, images, strict=True)):
         x, y = (k % columns) * w, (k // columns) * h
         sheet.paste(img, (x, y))
         said = [e["text"] or str(e["command"]) for e in heard

@@ -41,8 +41,14 @@ import os
 import bpy
 import numpy as np
 
-from .. import keys
+from .. import command_queue, keys, properties
+from ..navigation import props as props_nav
+from ..ordering import register_in_order, unregister_in_reverse
+from ..voice import props as props_voice
+from . import props as props_retarget
 from .character import build_character
+from .clip_io import add_clip, write_result_action
+from .retarget import export_fbx
 
 __all__ = ["export_results", "FORMATS"]
 
@@ -54,11 +60,6 @@ def _ensure_properties():
     saved character carries ``Object.voice_anim.rig.is_character``. Returns an undo function."""
     if hasattr(bpy.types.Object, "voice_anim"):
         return lambda: None
-    from .. import command_queue, properties
-    from ..navigation import props as props_nav
-    from . import props as props_retarget
-    from ..voice import props as props_voice
-    from ..ordering import register_in_order, unregister_in_reverse
     modules = (command_queue, props_retarget, props_nav, props_voice, properties)
     register_in_order(modules)
     return lambda: unregister_in_reverse(modules)
@@ -106,7 +107,6 @@ def _write_atomic(path: str, write) -> None:
 
 
 def _export_one(context, result, out_path: str, fmt: str) -> None:
-    from .retarget import add_clip
     name = _stem(out_path)
     scene = context.scene
     saved = (scene.frame_start, scene.frame_end, scene.render.fps, scene.render.fps_base,
@@ -134,7 +134,6 @@ def _export_one(context, result, out_path: str, fmt: str) -> None:
             _write_atomic(out_path, lambda p: bpy.data.libraries.write(
                 p, {target_scene, action}, path_remap='NONE', fake_user=True, compress=True))
         elif fmt == "fbx":
-            from .retarget import write_result_action
             action = write_result_action(arm, result, name, 1)
             created.append(action)
             keys.assign_action(arm, action)
@@ -146,7 +145,6 @@ def _export_one(context, result, out_path: str, fmt: str) -> None:
             if body is not None:
                 body.select_set(True)
             context.view_layer.objects.active = arm
-            from .retarget import export_fbx
             _write_atomic(out_path, lambda p: _check(export_fbx(p), out_path))
         else:
             raise ValueError(f"unknown export format {fmt!r}; use one of {', '.join(FORMATS)}")
@@ -189,7 +187,7 @@ def export_results(results, out_paths, fmt: str) -> list[str]:
     try:
         if context.mode != 'OBJECT':
             bpy.ops.object.mode_set(mode='OBJECT')
-        for result, path in zip(results, out_paths):
+        for result, path in zip(results, out_paths, strict=True):
             if not np.all(np.isfinite(result.local_quaternions)):
                 raise ValueError(f"{path}: the retarget result has NaN rotations")
             _export_one(context, result, path, fmt)

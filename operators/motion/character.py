@@ -189,7 +189,10 @@ def is_character(obj) -> bool:
 
 
 class VOICEANIM_OT_add_character(bpy.types.Operator):
-    """Add a Voice Anim character at the 3D cursor: the 16-bone rig the retargeter and navigation drive, with a simple skinned body"""
+    """Add a Voice Anim character (rig and body) at the 3D cursor."""
+
+    bl_description = ("Add a Voice Anim character at the 3D cursor: the 16-bone rig the retargeter "
+                      "and navigation drive, with a simple skinned body")
 
     bl_idname = "voiceanim.add_character"
     bl_label = "Add Voice Anim Character"

@@ -7,8 +7,7 @@ source the table was made for, and the defaults the import and "Retarget Selecte
 operators start from.
 """
 import bpy
-from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, IntProperty,
-                       PointerProperty, StringProperty)
+from bpy.props import BoolProperty, CollectionProperty, EnumProperty, IntProperty, PointerProperty, StringProperty
 from bpy.types import PropertyGroup
 
 MAPPING_MODES = (

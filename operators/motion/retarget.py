@@ -1,8 +1,9 @@
 """Retarget operators: import BVH onto a character, retarget an armature in the scene, mappings.
 
 Thin on purpose (the glTF importer's split): each operator gathers its inputs, calls the
-bpy-free core (``voice_anim.motion.bvh``, ``voice_anim.motion.mapping``, ``voice_anim.motion.retarget``) and writes
-the result in bulk (``operators/keys.py``).
+bpy-free core (``voice_anim.motion.bvh``, ``voice_anim.motion.mapping``,
+``voice_anim.motion.retarget``) and writes the result in bulk (``clip_io``, through
+``operators/keys.py``).
 
 * ``voiceanim.import_bvh``: file browser, several files at once. Every file becomes one Action
   named after the file (``walk``, ``walk.001`` on a collision: nothing existing is
@@ -10,51 +11,47 @@ the result in bulk (``operators/keys.py``).
   muted so the newest plays. A file that fails (``BVHError``, ``MappingError``) is reported with
   its name and the batch goes on; when every file fails nothing is created.
 * ``voiceanim.retarget_armature``: the source is an armature already in the scene (Blender's
-  BVH or FBX importer, or keyed by hand). Its rest pose (``bone.matrix_local``) and its Action's
-  F-curves are read in bulk (``keyframe_points.foreach_get``; no ``frame_set`` stepping) into
-  the arrays of :meth:`voice_anim.motion.bvh.Motion.from_arrays`, and go through the same core.
+  BVH or FBX importer, or keyed by hand), read by :func:`clip_io.motion_from_armature` into a
+  core ``Motion``, and goes through the same core.
 * ``voiceanim.mapping_auto`` / ``mapping_preset`` / ``mapping_save`` / ``mapping_load``: the
   mapping table of ``Scene.voice_anim.retarget`` (a UIList in the sidebar).
 * ``voiceanim.export_clip_bvh`` / ``export_clip_fbx``: the character's active clip, through
   Blender's own exporters.
-
-Axes. The core works in Y-up metres (character faces +Z); Blender in Z-up. Points convert with
-``(x, y, z) -> (x, -z, y)`` (:data:`character.Y_UP_TO_Z_UP`). Bone-local pose rotations need no
-conversion: the character's bones rest exactly in ``rig.rest_frames`` (converted), so a rotation
-in a bone's own frame is the same number in both worlds. The Hip's ``location`` is in its rest
-frame too: ``loc = R_rest^T (root - head_rest)``.
 """
 from __future__ import annotations
 
+import json
 import os
 
 import bpy
-import numpy as np
 from bpy.props import BoolProperty, CollectionProperty, EnumProperty, StringProperty
 from bpy.types import Operator, OperatorFileListElement
 from bpy_extras.io_utils import ExportHelper, ImportHelper
 
+from ...voice_anim.errors import MappingError, VoiceAnimError
+from ...voice_anim.motion.rig import JOINT_NAMES
 from .. import keys
-from .character import Y_UP_TO_Z_UP, build_character, is_character
+from .character import is_character
+from .clip_io import (
+    active_clip,
+    add_clip,
+    core,
+    find_character,
+    motion_from_armature,
+    scene_fps,
+    set_scene_fps,
+    source_action,
+)
+
+# Re-exported: bench/bench_retarget_speed.py imports these from here.
+from .clip_io import pose_channels as pose_channels
+from .clip_io import write_result_action as write_result_action
 from .props import RetargetDefaults
 
-Z_UP_TO_Y_UP = Y_UP_TO_Z_UP.T
-# Marks an Action this module wrote from a retarget result (navigation's "voice_anim_clip" is a
-# keyword tag, set by whoever decides which clip plays what; we leave it alone).
-RETARGETED_PROP = "voice_anim_retargeted"
 
-
-# --------------------------------------------------------------------------- core glue
-def _core():
-    """The core modules, imported lazily so enabling the add-on stays fast."""
-    from ...voice_anim.motion import bvh, mapping, retarget, rotations, rig
-    from ...voice_anim.errors import VoiceAnimError
-    return bvh, mapping, retarget, rotations, rig, VoiceAnimError
-
-
+# --------------------------------------------------------------------------- mapping table
 def ensure_mapping_table(settings) -> None:
     """Give the scene's mapping table one row per rig joint, in rig order."""
-    from ...voice_anim.motion.rig import JOINT_NAMES
     items = settings.mapping_items
     if [it.target for it in items] == list(JOINT_NAMES):
         return
@@ -68,9 +65,7 @@ def ensure_mapping_table(settings) -> None:
 
 def table_mapping(settings):
     """The mapping table as a core ``Mapping`` (method 'user')."""
-    import json
-    from ...voice_anim.motion.mapping import Mapping
-    from ...voice_anim.errors import MappingError
+    _, mapping, *_ = core()
     joints = {it.target: it.source.strip() for it in settings.mapping_items if it.source.strip()}
     if not joints:
         raise MappingError("the mapping table is empty: press Auto Map, pick a preset or load a "
@@ -78,12 +73,11 @@ def table_mapping(settings):
     tails = {}
     if settings.get("mapping_tails_json"):
         tails = {k: v for k, v in json.loads(settings["mapping_tails_json"]).items() if k in joints}
-    return Mapping(settings.mapping_preset_used or "user", joints, tails, "user")
+    return mapping.Mapping(settings.mapping_preset_used or "user", joints, tails, "user")
 
 
 def fill_mapping_table(settings, mapping, source_label: str = "") -> None:
     """Show ``mapping`` in the scene's mapping table."""
-    import json
     ensure_mapping_table(settings)
     for row in settings.mapping_items:
         row.source = mapping.joints.get(row.target, "")
@@ -95,7 +89,6 @@ def fill_mapping_table(settings, mapping, source_label: str = "") -> None:
 
 def mapping_spec(mode: str, preset: str, mapping_file: str, settings):
     """What ``retarget(mapping=...)`` takes for the chosen mapping mode."""
-    from ...voice_anim.errors import MappingError
     if mode == 'AUTO':
         return "auto"
     if mode == 'PRESET':
@@ -107,277 +100,10 @@ def mapping_spec(mode: str, preset: str, mapping_file: str, settings):
         if not path:
             raise MappingError("mapping mode is JSON File but no mapping file is set; choose one "
                                "or switch the mapping mode to Automatic")
-        from ...voice_anim.motion.mapping import Mapping
-        return Mapping.from_json(path)
+        _, mapping, *_ = core()
+        return mapping.Mapping.from_json(path)
     raise MappingError(f"unknown mapping mode {mode!r}")
 
-
-def scene_fps(scene) -> float:
-    return scene.render.fps / scene.render.fps_base
-
-
-def set_scene_fps(scene, fps: float) -> None:
-    """Set the scene frame rate to ``fps`` (integer fps with a base for rates like 29.97)."""
-    whole = max(1, int(round(fps)))
-    scene.render.fps = whole
-    scene.render.fps_base = whole / fps
-
-
-# --------------------------------------------------------------------------- writing a result
-def pose_channels(result, obj) -> list[tuple[str, int, np.ndarray, str]]:
-    """``(data_path, index_count, values (F, n), group)`` for every key curve of ``result``.
-
-    Rotations follow each pose bone's ``rotation_mode`` (Euler in any order, quaternion or
-    axis-angle); the Hip also gets ``location`` in its bone-local rest frame.
-    """
-    _, _, _, rot, rig, _ = _core()
-    R = rig.RIG
-    out = []
-    for j, name in enumerate(result.names):
-        pbone = obj.pose.bones.get(name)
-        if pbone is None:
-            continue
-        path = f'pose.bones["{name}"]'
-        mode = pbone.rotation_mode
-        q = result.local_quaternions[:, j]
-        if mode == 'QUATERNION':
-            out.append((path + ".rotation_quaternion", 4, rot.qcontinuous(q), name))
-        elif mode == 'AXIS_ANGLE':
-            q = rot.qcontinuous(q)
-            q = q * np.where(q[:, :1] < 0, -1.0, 1.0)
-            angle = 2.0 * np.arccos(np.clip(q[:, 0], -1.0, 1.0))
-            s = np.sqrt(np.maximum(1.0 - q[:, 0] ** 2, 0.0))
-            axis = np.where(s[:, None] > 1e-9, q[:, 1:] / np.maximum(s, 1e-9)[:, None], [0.0, 1.0, 0.0])
-            out.append((path + ".rotation_axis_angle", 4, np.column_stack([angle, axis]), name))
-        else:
-            if mode == R.joints[R.index(name)].rotation_order:
-                e = result.euler[:, j]
-            else:
-                applied = rot.unwrap_euler(rot.qto_euler(q, mode), mode)
-                e = np.empty_like(applied)
-                for k, a in enumerate(mode):
-                    e[:, "XYZ".index(a)] = applied[:, k]
-            out.append((path + ".rotation_euler", 3, e, name))
-        if j == 0 or name == "Hip":
-            loc = (result.root_translation - R.heads[j]) @ R.rest_frames[j]
-            out.append((path + ".location", 3, loc, name))
-    return out
-
-
-def write_result_action(obj, result, name: str, frame_start: int = 1):
-    """A new Action ``name`` (suffixed on collision) holding ``result`` as keys for ``obj``."""
-    action = keys.new_action(name, slot_name=obj.name)
-    action.use_fake_user = True
-    frames = frame_start + np.arange(result.n_frames, dtype=np.float64)
-    slot = keys.action_slot(action)
-    for data_path, n, values, group in pose_channels(result, obj):
-        keys.write_fcurves(action, data_path, n, frames, values, group=group, slot=slot)
-    return action
-
-
-def clip_metrics_json(result) -> str:
-    """The scalar quality metrics of ``result`` as JSON (kept on the Action, shown in the panel)."""
-    import json
-    flat = {k: (bool(v) if isinstance(v, (bool, np.bool_)) else float(v))
-            for k, v in (result.metrics or {}).items()
-            if isinstance(v, (bool, int, float, np.bool_, np.integer, np.floating))}
-    return json.dumps(flat, sort_keys=True) if flat else ""
-
-
-def clip_metrics(action) -> dict:
-    """Metrics stored by :func:`add_clip` on ``action`` ({} if none)."""
-    import json
-    text = action.get("voice_anim_metrics") if action is not None else None
-    try:
-        return json.loads(text) if text else {}
-    except (TypeError, ValueError):
-        return {}
-
-
-def clip_tracks(obj):
-    """NLA tracks of ``obj`` that hold one Voice Anim clip (an Action with our marker)."""
-    ad = obj.animation_data
-    if ad is None:
-        return []
-    return [t for t in ad.nla_tracks
-            if len(t.strips) == 1 and t.strips[0].action is not None
-            and t.strips[0].action.get(RETARGETED_PROP)
-            and not t.strips[0].action.get("voice_anim_in_place_of")]  # navigation's copies
-
-
-def add_clip(obj, result, name: str, scene, source_path: str = "", update_duration: bool = True):
-    """Write ``result`` as a new clip of character ``obj``: Action + NLA track (newest plays)."""
-    start = scene.frame_start
-    action = write_result_action(obj, result, name, start)
-    action[RETARGETED_PROP] = True
-    clip = getattr(action, "voice_anim", None)   # None when used unregistered (the benchmark)
-    if clip is not None and not clip.keyword:
-        clip.keyword = default_keyword(source_path or name)
-    if source_path:
-        action["voice_anim_source"] = source_path
-    metrics = clip_metrics_json(result)
-    if metrics:
-        action["voice_anim_metrics"] = metrics
-    ad = obj.animation_data or obj.animation_data_create()
-    if ad.action is not None and ad.action.get(RETARGETED_PROP):
-        ad.action = None  # an older clip made active for editing; it stays on its NLA track
-    keys.push_to_nla(obj, action, start=start, track_name=action.name, mute_others=clip_tracks(obj))
-    settings = getattr(getattr(obj, "voice_anim", None), "rig", None)
-    if settings is not None:
-        settings.last_clip = action.name
-        settings.source_path = source_path
-    if update_duration:
-        scene.frame_end = max(scene.frame_end, start + result.n_frames - 1)
-    return action
-
-
-def default_keyword(path: str) -> str:
-    """A clip's keyword from its file name when that is a word or two ("dance.bvh" -> "dance",
-    "Turn Left.bvh" -> "turn_left"); "" for names like "07_01" (edit it in the Motion Library)."""
-    import re
-    stem = os.path.splitext(os.path.basename(path))[0].strip().lower()
-    words = re.split(r"[\s_\-]+", stem)
-    if not stem or len(words) > 3 or not all(w.isalpha() for w in words):
-        return ""
-    return "_".join(words)
-
-
-def active_clip(obj):
-    """The clip that plays on ``obj``: its active action, else the top unmuted clip track's."""
-    ad = obj.animation_data
-    if ad is None:
-        return None
-    if ad.action is not None:
-        return ad.action
-    for track in reversed(list(ad.nla_tracks)):
-        if not track.mute and len(track.strips) and track.strips[0].action is not None:
-            return track.strips[0].action
-    return None
-
-
-def find_character(context, create: bool = False, name: str = "Character"):
-    """The active (or first selected) Voice Anim character; a new one if ``create``."""
-    active = context.active_object
-    if is_character(active):
-        return active
-    for obj in context.selected_objects:
-        if is_character(obj):
-            return obj
-    if not create:
-        return None
-    if context.mode != 'OBJECT':
-        bpy.ops.object.mode_set(mode='OBJECT')
-    obj = build_character(context, name, tuple(context.scene.cursor.location))
-    return obj
-
-
-# --------------------------------------------------------------------------- reading an armature
-def _bone_order(arm) -> list:
-    """Bones of ``arm`` with parents before children."""
-    out, seen = [], set()
-    stack = [b for b in arm.bones if b.parent is None][::-1]
-    while stack:
-        b = stack.pop()
-        if b.name in seen:
-            continue
-        seen.add(b.name)
-        out.append(b)
-        stack.extend(list(b.children)[::-1])
-    return out
-
-
-source_action = active_clip  # what plays on a source armature is read the same way
-
-
-def motion_from_armature(obj, action=None, frames=None, frame_time: float | None = None):
-    """A core ``Motion`` of armature ``obj`` playing ``action`` at ``frames`` (bulk reads).
-
-    Rest: ``bone.matrix_local`` through the object's world matrix, converted to Y-up. A BVH-style
-    local rotation (world-aligned rest axes) of a bone with rest rotation ``R`` (armature space,
-    then world, then Y-up: ``W``) and pose basis ``B`` is ``W B W^-1``; the root's position is
-    its pose head ``head + R loc``. Bones other than the root with location curves become full
-    position channels (``offset + R loc``), as in the Bandai-Namco files.
-    """
-    bvh, _, _, rot, _, _ = _core()
-    arm = obj.data
-    bones = _bone_order(arm)
-    names = [b.name for b in bones]
-    index = {n: i for i, n in enumerate(names)}
-    parents = np.array([index[b.parent.name] if b.parent else -1 for b in bones], dtype=np.int64)
-    world = np.array(obj.matrix_world)
-    to_core = Z_UP_TO_Y_UP @ world[:3, :3]  # Blender armature space -> core world axes (scaled)
-    sx = np.linalg.norm(world[:3, :3], axis=0)
-    to_core_rot = Z_UP_TO_Y_UP @ (world[:3, :3] / sx)  # rotation only
-    heads_arm = np.array([b.head_local for b in bones], float)
-    tails_arm = np.array([b.tail_local for b in bones], float)
-    rest_rot = np.array([np.array(b.matrix_local)[:3, :3] for b in bones], float)
-    rest_rot /= np.linalg.norm(rest_rot, axis=1, keepdims=True)
-    heads = heads_arm @ to_core.T + Z_UP_TO_Y_UP @ world[:3, 3]
-    tails = tails_arm @ to_core.T + Z_UP_TO_Y_UP @ world[:3, 3]
-    offsets = heads.copy()
-    offsets[parents >= 0] = heads[parents >= 0] - heads[parents[parents >= 0]]
-    has_child = set(int(p) for p in parents if p >= 0)
-    end_sites = [None if i in has_child else tails[i] - heads[i] for i in range(len(bones))]
-
-    if action is None:
-        action = source_action(obj)
-    if frames is None:
-        if action is not None:
-            lo, hi = action.frame_range
-            frames = np.arange(int(round(lo)), int(round(hi)) + 1, dtype=np.float64)
-        else:
-            frames = np.array([float(bpy.context.scene.frame_current)])
-    frames = np.asarray(frames, dtype=np.float64)
-    F, J = len(frames), len(bones)
-    W = np.einsum("ij,bjk->bik", to_core_rot, rest_rot)  # (J,3,3): bone rest frame in core axes
-    Wq = rot.qfrom_matrix(W)
-    slot = None
-    if keys.HAS_SLOTS and action is not None:
-        ad = obj.animation_data
-        slot = ad.action_slot if ad is not None and ad.action == action else None
-    curves = keys.fcurve_index(action, slot) if action is not None else {}
-    local_q = np.empty((F, J, 4))
-    loc = np.zeros((F, J, 3))
-    moving = np.zeros(J, bool)
-    for i, bone in enumerate(bones):
-        pb = obj.pose.bones[bone.name]
-        path = f'pose.bones["{bone.name}"]'
-        mode = pb.rotation_mode
-
-        def read(prop, n, default):
-            if action is None:
-                return None
-            return keys.read_fcurves(action, f"{path}.{prop}", n, frames, default, slot, curves)
-
-        if mode == 'QUATERNION':
-            v = read("rotation_quaternion", 4, tuple(pb.rotation_quaternion))
-            basis = np.tile(tuple(pb.rotation_quaternion), (F, 1)) if v is None else rot.qnormalize(v)
-        elif mode == 'AXIS_ANGLE':
-            v = read("rotation_axis_angle", 4, tuple(pb.rotation_axis_angle))
-            v = np.tile(tuple(pb.rotation_axis_angle), (F, 1)) if v is None else v
-            basis = rot.qfrom_axis_angle(v[:, 1:], v[:, 0])
-        else:
-            v = read("rotation_euler", 3, tuple(pb.rotation_euler))
-            v = np.tile(tuple(pb.rotation_euler), (F, 1)) if v is None else v
-            basis = rot.qfrom_euler(v[:, ["XYZ".index(a) for a in mode]], mode)
-        local_q[:, i] = rot.qmul(rot.qmul(Wq[i], basis), rot.qconj(Wq[i]))
-        lv = read("location", 3, tuple(pb.location))
-        lv = np.tile(tuple(pb.location), (F, 1)) if lv is None else lv
-        loc[:, i] = lv
-        moving[i] = np.abs(lv).max() > 1e-9
-    # bone-local location -> core axes (scaled by the object's scale through to_core)
-    loc_core = np.einsum("ij,bjk,fbk->fbi", to_core, rest_rot, loc)
-    roots = np.flatnonzero(parents < 0)
-    root_pos = heads[roots[0]] + loc_core[:, roots[0]]
-    positions = None
-    if moving[parents >= 0].any():
-        positions = offsets[None] + loc_core
-        positions[:, roots] = heads[roots][None] + loc_core[:, roots]
-    if frame_time is None:
-        frame_time = 1.0 / scene_fps(bpy.context.scene)
-    return bvh.Motion.from_arrays(names, parents, offsets, local_q, root_pos, frame_time,
-                                  end_sites=end_sites, positions=positions,
-                                  path=f"armature {obj.name}")
 
 
 # --------------------------------------------------------------------------- operators
@@ -407,7 +133,7 @@ class _RetargetOptionsMixin(RetargetDefaults):
         default=True)
 
     def retarget_options(self, scene):
-        _, _, retarget, _, _, _ = _core()
+        _, _, retarget, _, _ = core()
         fps = scene_fps(scene) if self.timing == 'SCENE' else None
         return retarget.RetargetOptions(ik_legs=self.ik_legs, ik_arms=self.ik_arms,
                                         foot_lock=self.foot_lock, fps=fps, units=self.units,
@@ -443,7 +169,11 @@ def _warn_active_action(op, character) -> None:
 
 
 class VOICEANIM_OT_import_bvh(_RetargetOptionsMixin, Operator, ImportHelper):
-    """Import BVH files and retarget them onto the selected Voice Anim character (one is created if none is selected). Each file becomes one Action on its own NLA track"""
+    """Import BVH files and retarget them onto the selected Voice Anim character."""
+
+    bl_description = ("Import BVH files and retarget them onto the selected Voice Anim character "
+                      "(one is created if none is selected). Each file becomes one Action on its "
+                      "own NLA track")
 
     bl_idname = "voiceanim.import_bvh"
     bl_label = "Import BVH (Voice Anim)"
@@ -499,7 +229,7 @@ class VOICEANIM_OT_import_bvh(_RetargetOptionsMixin, Operator, ImportHelper):
     def _import_one(self, context, path: str, character, done: list, failed: list):
         """Retarget one file onto ``character`` (found or made at the first success); returns
         the character. A failure is reported and listed in ``failed``; nothing is written."""
-        bvh, _, retarget, _, _, VoiceAnimError = _core()
+        bvh, _, retarget, _, _ = core()
         scene = context.scene
         label = os.path.basename(path)
         try:
@@ -523,7 +253,11 @@ class VOICEANIM_OT_import_bvh(_RetargetOptionsMixin, Operator, ImportHelper):
 
 
 class VOICEANIM_OT_retarget_armature(_RetargetOptionsMixin, Operator):
-    """Retarget the motion of the selected armature (imported with Blender's BVH or FBX importer, or keyed by hand) onto the selected Voice Anim character (created if none is selected)"""
+    """Retarget the selected armature's motion onto a Voice Anim character."""
+
+    bl_description = ("Retarget the motion of the selected armature (imported with Blender's BVH "
+                      "or FBX importer, or keyed by hand) onto the selected Voice Anim character "
+                      "(created if none is selected)")
 
     bl_idname = "voiceanim.retarget_armature"
     bl_label = "Retarget Selected Armature"
@@ -557,7 +291,7 @@ class VOICEANIM_OT_retarget_armature(_RetargetOptionsMixin, Operator):
         return None
 
     def execute(self, context):
-        _, _, retarget, _, _, VoiceAnimError = _core()
+        _, _, retarget, _, _ = core()
         scene = context.scene
         src = self.source_object(context)
         if src is None or src.type != 'ARMATURE':
@@ -588,8 +322,7 @@ class VOICEANIM_OT_retarget_armature(_RetargetOptionsMixin, Operator):
 
 def _mapping_source_motion(context):
     """The skeleton the mapping table is made for: a selected source armature, else the Source BVH."""
-    bvh, *_ = _core()
-    from ...voice_anim.errors import MappingError
+    bvh, *_ = core()
     for obj in [context.active_object] + list(context.selected_objects):
         if obj is not None and obj.type == 'ARMATURE' and not is_character(obj):
             return motion_from_armature(obj, source_action(obj)), obj.name
@@ -607,7 +340,7 @@ class _FillMappingTable:
     bl_options = {'REGISTER', 'UNDO'}
 
     def execute(self, context):
-        bvh, mapping, _, _, _, VoiceAnimError = _core()
+        bvh, mapping, _, _, _ = core()
         settings = context.scene.voice_anim.retarget
         try:
             motion, label = _mapping_source_motion(context)
@@ -655,7 +388,6 @@ class VOICEANIM_OT_mapping_save(Operator, ExportHelper):
     filter_glob: StringProperty(default="*.json", options={'HIDDEN'})
 
     def execute(self, context):
-        from ...voice_anim.errors import VoiceAnimError
         settings = context.scene.voice_anim.retarget
         try:
             text = table_mapping(settings).to_json()
@@ -686,7 +418,7 @@ class VOICEANIM_OT_mapping_load(Operator, ImportHelper):
     filter_glob: StringProperty(default="*.json", options={'HIDDEN'})
 
     def execute(self, context):
-        _, mapping, _, _, _, VoiceAnimError = _core()
+        _, mapping, _, _, _ = core()
         settings = context.scene.voice_anim.retarget
         path = bpy.path.abspath(self.filepath)
         try:
@@ -708,6 +440,21 @@ class _ClipExport:
     def poll(cls, context):
         return is_character(context.active_object) and active_clip(context.active_object) is not None
 
+    exporter = ""   # the exporter's name in messages
+
+    def export(self, path: str, lo: int, hi: int):
+        """Run the exporter on the selection over frames ``lo..hi``; returns its result set."""
+        raise NotImplementedError
+
+    def execute(self, context):
+        path = bpy.path.abspath(self.filepath)
+        result = self.run_export(context, lambda lo, hi: self.export(path, lo, hi))
+        if result != {'FINISHED'}:
+            self.report({'ERROR'}, f"Blender's {self.exporter} exporter failed for {path}")
+            return {'CANCELLED'}
+        self.report({'INFO'}, f"Exported {path}")
+        return {'FINISHED'}
+
     def run_export(self, context, export):
         obj = context.active_object
         scene = context.scene
@@ -715,7 +462,7 @@ class _ClipExport:
         ad = obj.animation_data
         saved = (ad.action, [t.mute for t in ad.nla_tracks], scene.frame_start, scene.frame_end,
                  [o for o in context.selected_objects])
-        saved_slot = ad.action_slot if keys.HAS_SLOTS else None
+        saved_slot = keys.object_slot(obj)
         try:
             for track in ad.nla_tracks:
                 track.mute = True
@@ -730,10 +477,9 @@ class _ClipExport:
                 body.select_set(True)
             return export(int(round(lo)), int(round(hi)))
         finally:
-            ad.action = saved[0]
-            if keys.HAS_SLOTS and saved[0] is not None and saved_slot is not None:
-                ad.action_slot = saved_slot
-            for track, mute in zip(ad.nla_tracks, saved[1]):
+            keys.set_action(obj, saved[0], saved_slot)
+            # strict=False: an exporter may have added tracks; those keep their own mute
+            for track, mute in zip(ad.nla_tracks, saved[1], strict=False):
                 track.mute = mute
             scene.frame_start, scene.frame_end = saved[2], saved[3]
             for o in context.selected_objects:
@@ -753,15 +499,11 @@ class VOICEANIM_OT_export_clip_bvh(_ClipExport, Operator, ExportHelper):
     filename_ext = ".bvh"
     filter_glob: StringProperty(default="*.bvh", options={'HIDDEN'})
 
-    def execute(self, context):
-        path = bpy.path.abspath(self.filepath)
-        result = self.run_export(context, lambda lo, hi: bpy.ops.export_anim.bvh(
-            filepath=path, frame_start=lo, frame_end=hi, root_transform_only=True))
-        if result != {'FINISHED'}:
-            self.report({'ERROR'}, f"Blender's BVH exporter failed for {path}")
-            return {'CANCELLED'}
-        self.report({'INFO'}, f"Exported {path}")
-        return {'FINISHED'}
+    exporter = "BVH"
+
+    def export(self, path: str, lo: int, hi: int):
+        return bpy.ops.export_anim.bvh(filepath=path, frame_start=lo, frame_end=hi,
+                                       root_transform_only=True)
 
 
 class VOICEANIM_OT_export_clip_fbx(_ClipExport, Operator, ExportHelper):
@@ -774,14 +516,10 @@ class VOICEANIM_OT_export_clip_fbx(_ClipExport, Operator, ExportHelper):
     filename_ext = ".fbx"
     filter_glob: StringProperty(default="*.fbx", options={'HIDDEN'})
 
-    def execute(self, context):
-        path = bpy.path.abspath(self.filepath)
-        result = self.run_export(context, lambda lo, hi: export_fbx(path))
-        if result != {'FINISHED'}:
-            self.report({'ERROR'}, f"Blender's FBX exporter failed for {path}")
-            return {'CANCELLED'}
-        self.report({'INFO'}, f"Exported {path}")
-        return {'FINISHED'}
+    exporter = "FBX"
+
+    def export(self, path: str, lo: int, hi: int):
+        return export_fbx(path)
 
 
 def export_fbx(path: str):

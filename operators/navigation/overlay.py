@@ -41,6 +41,7 @@ def publish(border=None, blocked=None, clearance=None, paths=None) -> None:
 
 
 def _draw():
+    # Imported here: gpu needs a display, and only drawing (in a window) uses it.
     import gpu
     from gpu_extras.batch import batch_for_shader
 

@@ -9,9 +9,18 @@ and shows the per-character status the simulation writes back.
 import math
 
 import bpy
-from bpy.props import (BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty,
-                       IntProperty, PointerProperty, StringProperty)
+from bpy.props import (
+    BoolProperty,
+    EnumProperty,
+    FloatProperty,
+    FloatVectorProperty,
+    IntProperty,
+    PointerProperty,
+    StringProperty,
+)
 from bpy.types import PropertyGroup
+
+from . import overlay
 
 OBSTACLES_COLLECTION = "Voice Anim Obstacles"
 TARGETS_COLLECTION = "Voice Anim Targets"
@@ -22,8 +31,6 @@ def _poll_mesh(self, obj):
 
 
 def _overlay_update(self, context):
-    # Imported lazily: the overlay module needs gpu, which only matters with a window.
-    from . import overlay
     overlay.sync(self.show_overlay)
 
 
@@ -41,6 +48,11 @@ class NavObjectSettings(PropertyGroup):
     status: StringProperty(
         name="Status",
         description="What the simulation says about this character (written by Simulate/Bake)",
+        default="")
+    state: StringProperty(
+        name="State",
+        description="The simulation's state code for this character ('arrived', 'unreachable', "
+                    "...); Status is its text",
         default="")
     clip: StringProperty(
         name="Clip", description="Clip the character played at the last simulated frame",
@@ -185,6 +197,5 @@ def register():
 
 
 def unregister():
-    from . import overlay
     overlay.sync(False)
     _unregister_classes()

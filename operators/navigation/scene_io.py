@@ -23,6 +23,8 @@ from dataclasses import dataclass
 
 import bpy
 import numpy as np
+from mathutils import Vector
+from mathutils.bvhtree import BVHTree
 
 from .props import OBSTACLES_COLLECTION, TARGETS_COLLECTION
 
@@ -242,9 +244,6 @@ def ray_cast_heights(geometry, xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarr
     One ray per grid point, cast straight down from above the highest ground vertex, against a
     BVH tree of the ground triangles. Points with no hit get height 0 and hit False.
     """
-    from mathutils import Vector
-    from mathutils.bvhtree import BVHTree
-
     height, width = len(ys), len(xs)
     heights = np.zeros((height, width))
     hit = np.zeros((height, width), dtype=bool)

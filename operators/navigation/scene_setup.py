@@ -7,7 +7,11 @@ once; everything is REGISTER/UNDO.
 import bpy
 from bpy.props import FloatProperty, IntProperty, StringProperty
 
+from ...voice_anim.motion import library
+from ..motion.character import is_character
 from . import scene_io
+from .clips import library_clip_source
+from .obstacles import make_obstacle_cube
 
 
 def _select_only(context, obj) -> None:
@@ -60,7 +64,6 @@ class VOICEANIM_OT_add_obstacle(bpy.types.Operator):
                         min=0.05, soft_max=10.0, unit='LENGTH')
 
     def execute(self, context):
-        from .simulate import make_obstacle_cube
         scene = context.scene
         h = self.size / 2.0
         loc = scene.cursor.location
@@ -99,15 +102,12 @@ class VOICEANIM_OT_load_library(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        from ..motion.character import is_character
         if not is_character(context.active_object):
             cls.poll_message_set("Select a Voice Anim character first")
             return False
         return True
 
     def execute(self, context):
-        from ...voice_anim.motion import library
-        from .simulate import library_clip_source
         obj = context.active_object
         words = library.keywords()
         wm = context.window_manager

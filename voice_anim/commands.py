@@ -1,6 +1,6 @@
 """The command model shared by voice, typed text, the modal operator and the bake.
 
-A command is a plain dict (issue 5 fixes the shapes)::
+A command is a plain dict of one of these shapes (tests/core/test_commands.py holds them)::
 
     {"action": "walk" | "run" | "stop" | "faster" | "slower" | "undo"
                | "add_obstacle" | "remove_obstacle"}
@@ -47,8 +47,11 @@ def _character_number(value, action: str, allow_all: bool):
 
 
 def validate_command(command) -> dict:
-    """Check a command dict and return a normalized copy; raise PlannerError saying what is
-    wrong (unknown action, missing or bad key)."""
+    """Check a command dict and return a normalized copy.
+
+    Raises :class:`PlannerError` saying what is wrong: not a dict, an unknown action, or a
+    missing or bad key for that action (see :data:`ACTIONS`).
+    """
     if not isinstance(command, dict):
         raise PlannerError(f"a command must be a dict like {{'action': 'walk'}}, got {command!r}")
     action = command.get("action")
@@ -56,44 +59,64 @@ def validate_command(command) -> dict:
         raise PlannerError(f"unknown command action {action!r}; known actions: "
                            + ", ".join(ACTIONS))
     out = dict(command)
-    if action == "turn":
-        direction = command.get("direction")
-        if direction not in TURN_DIRECTIONS:
-            raise PlannerError(f'command "turn": "direction" must be one of '
-                               f'{", ".join(TURN_DIRECTIONS)}, got {direction!r}')
-    elif action == "go_to":
-        target = command.get("target")
-        if not isinstance(target, str) or not target.strip():
-            raise PlannerError('command "go_to": "target" must be "target" or an object name, '
-                               f"got {target!r}")
-        out["target"] = target.strip()
-    elif action == "follow":
-        if "character" not in command:
-            raise PlannerError('command "follow" needs "character": <1-based number>')
-        out["character"] = _character_number(command["character"], action, allow_all=False)
-    elif action == "select":
-        if "character" not in command:
-            raise PlannerError('command "select" needs "character": <1-based number> or "all"')
-        out["character"] = _character_number(command["character"], action, allow_all=True)
-    elif action == "play":
-        clip = command.get("clip")
-        if not isinstance(clip, str) or not clip.strip():
-            raise PlannerError('command "play" needs "clip": "<keyword>" such as "jump"')
-        out["clip"] = clip.strip()
-    elif action == "add_obstacle":
-        at = command.get("at", "front")
-        if at not in ("front", "cursor"):
-            raise PlannerError(f'command "add_obstacle": "at" must be "front" or "cursor", '
-                               f"got {at!r}")
-        out["at"] = at
-        if "cursor" in command and command["cursor"] is not None:
-            cur = command["cursor"]
-            try:
-                out["cursor"] = (float(cur[0]), float(cur[1]))
-            except (TypeError, ValueError, IndexError):
-                raise PlannerError('command "add_obstacle": "cursor" must be [x, y], got '
-                                   f"{cur!r}") from None
+    check = _CHECKS.get(action)
+    if check is not None:
+        check(command, out)
     return out
+
+
+def _check_turn(command: dict, out: dict) -> None:
+    direction = command.get("direction")
+    if direction not in TURN_DIRECTIONS:
+        raise PlannerError(f'command "turn": "direction" must be one of '
+                           f'{", ".join(TURN_DIRECTIONS)}, got {direction!r}')
+
+
+def _check_go_to(command: dict, out: dict) -> None:
+    target = command.get("target")
+    if not isinstance(target, str) or not target.strip():
+        raise PlannerError('command "go_to": "target" must be "target" or an object name, '
+                           f"got {target!r}")
+    out["target"] = target.strip()
+
+
+def _check_follow(command: dict, out: dict) -> None:
+    if "character" not in command:
+        raise PlannerError('command "follow" needs "character": <1-based number>')
+    out["character"] = _character_number(command["character"], "follow", allow_all=False)
+
+
+def _check_select(command: dict, out: dict) -> None:
+    if "character" not in command:
+        raise PlannerError('command "select" needs "character": <1-based number> or "all"')
+    out["character"] = _character_number(command["character"], "select", allow_all=True)
+
+
+def _check_play(command: dict, out: dict) -> None:
+    clip = command.get("clip")
+    if not isinstance(clip, str) or not clip.strip():
+        raise PlannerError('command "play" needs "clip": "<keyword>" such as "jump"')
+    out["clip"] = clip.strip()
+
+
+def _check_add_obstacle(command: dict, out: dict) -> None:
+    at = command.get("at", "front")
+    if at not in ("front", "cursor"):
+        raise PlannerError(f'command "add_obstacle": "at" must be "front" or "cursor", '
+                           f"got {at!r}")
+    out["at"] = at
+    if "cursor" in command and command["cursor"] is not None:
+        cur = command["cursor"]
+        try:
+            out["cursor"] = (float(cur[0]), float(cur[1]))
+        except (TypeError, ValueError, IndexError):
+            raise PlannerError('command "add_obstacle": "cursor" must be [x, y], got '
+                               f"{cur!r}") from None
+
+
+# action -> the check of its keys (actions without keys have none)
+_CHECKS = {"turn": _check_turn, "go_to": _check_go_to, "follow": _check_follow,
+           "select": _check_select, "play": _check_play, "add_obstacle": _check_add_obstacle}
 
 
 def describe(command: dict) -> str:

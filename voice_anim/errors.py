@@ -38,5 +38,5 @@ class SpeechError(VoiceAnimError):
     """A recognizer, model, audio device or grammar problem."""
 
 
-class DependencyMissing(VoiceAnimError):
+class DependencyMissing(VoiceAnimError):  # noqa: N818 (public name that callers catch)
     """An optional dependency (vosk, sounddevice, PortAudio, pocketsphinx) is not available."""

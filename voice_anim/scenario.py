@@ -34,10 +34,13 @@ from __future__ import annotations
 import bisect
 import json
 import re
+import wave
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .commands import validate_command
 from .errors import VoiceAnimError
+from .voice.grammar import load_grammar
 
 __all__ = ["ScriptError", "DemoScript", "ScriptCommand", "Placed", "Box", "Ramp",
            "load_script", "parse_script"]
@@ -250,7 +253,12 @@ class _Checker:
 
 def parse_script(text: str, path: str = "<script>", *, grammar=None, clips=(),
                  check_files: bool = True) -> DemoScript:
-    """Check a script's text and return it as a :class:`DemoScript` (see the module doc)."""
+    """Check a script's text and return it as a :class:`DemoScript` (see the module doc).
+
+    ``grammar`` parses the typed commands (default: the script language's grammar); ``clips``
+    are extra clip keywords it accepts; with ``check_files`` off, WAV and model paths are not
+    looked at. Raises :class:`ScriptError` naming ``path`` and the line of the first problem.
+    """
     try:
         json.loads(text)
     except ValueError as err:
@@ -262,6 +270,17 @@ def parse_script(text: str, path: str = "<script>", *, grammar=None, clips=(),
     c.keys(top, TOP_KEYS, "the script", 1)
     base = Path(path).parent if path != "<script>" else Path(".")
     script = DemoScript(path=path)
+    _check_settings(c, top, script, base, check_files)
+    _check_ground(c, top, script)
+    _check_scene_objects(c, top, script)
+    if grammar is None:
+        grammar = load_grammar(script.language)
+    _check_commands(c, top, script, base, grammar, clips, check_files)
+    return script
+
+
+def _check_settings(c: _Checker, top, script: DemoScript, base: Path, check_files: bool) -> None:
+    """The top-level numbers and the recognizer settings."""
     script.frames = c.number(top, "frames", 300, "the script", 1, 100000, integer=True)
     script.fps = c.number(top, "fps", 30, "the script", 1, 240, integer=True)
     script.cell_size = float(c.number(top, "cell_size", 0.25, "the script", 0.05, 2.0))
@@ -284,6 +303,9 @@ def parse_script(text: str, path: str = "<script>", *, grammar=None, clips=(),
         if check_files and not script.model.is_dir():
             c.fail(f"model folder not found: {script.model}", top.key_lines["model"])
 
+
+def _check_ground(c: _Checker, top, script: DemoScript) -> None:
+    """``"ground"``: its size and the optional ramp."""
     ground = top.get("ground", _Obj())
     gline = top.key_lines.get("ground", 1)
     if not isinstance(ground, _Obj):
@@ -298,46 +320,54 @@ def parse_script(text: str, path: str = "<script>", *, grammar=None, clips=(),
                            length=float(c.number(ramp, "length", 8.0, "'ramp'", 0.5, 500.0)),
                            height=float(c.number(ramp, "height", 0.6, "'ramp'", -5.0, 5.0)))
 
+
+def _check_scene_objects(c: _Checker, top, script: DemoScript) -> None:
+    """``"characters"`` (at least one), ``"targets"`` and ``"obstacles"``; names are unique."""
     taken: dict[str, int] = {}
-    half = script.ground_size / 2.0
-
-    def placed(key, kind, cls, allowed):
-        arr = c.array(top, key)
-        out = []
-        for item, line in zip(arr, arr.item_lines):
-            what = f"{kind} on line {line}"
-            c.keys(item, allowed, kind, line)
-            name = c.name(item, kind, line, taken)
-            at = c.point(item, "at", f"{kind} {name!r}", line)
-            if not script.inside(at):
-                c.fail(f"{kind} {name!r} at ({at[0]:g}, {at[1]:g}) is outside the ground "
-                       f"(the planning grid is {script.ground_size:g} m square, "
-                       f"x and y within +-{half:g})", item.key_lines.get("at", line))
-            obj = cls(name=name, at=at, line=line)
-            if cls is Box:
-                size = c.point(item, "size", what, line, default=(1.0, 1.0))
-                if min(size) <= 0:
-                    c.fail(f"{kind} {name!r} size must be positive, got {list(size)}",
-                           item.key_lines.get("size", line))
-                obj.size = size
-                obj.angle = float(c.number(item, "angle", 0.0, f"{kind} {name!r}"))
-                obj.height = float(c.number(item, "height", 1.2, f"{kind} {name!r}", 0.01, 100.0))
-            out.append(obj)
-        return out
-
-    script.characters = placed("characters", "character", Placed, PLACED_KEYS)
+    script.characters = _check_placed(c, top, script, "characters", "character", taken)
     if not script.characters:
         c.fail("the script has no characters: add at least one to \"characters\", e.g. "
                "[{\"name\": \"Character 1\", \"at\": [0, 0]}]", top.key_lines.get("characters", 1))
-    script.targets = placed("targets", "target", Placed, PLACED_KEYS)
-    script.obstacles = placed("obstacles", "obstacle", Box, BOX_KEYS)
+    script.targets = _check_placed(c, top, script, "targets", "target", taken)
+    script.obstacles = _check_placed(c, top, script, "obstacles", "obstacle", taken)
 
-    if grammar is None:
-        from .voice.grammar import load_grammar
-        grammar = load_grammar(script.language)
+
+def _check_placed(c: _Checker, top, script: DemoScript, key: str, kind: str,
+                  taken: dict) -> list:
+    """The items of one list of named objects on the ground (obstacles are :class:`Box` es)."""
+    is_box = kind == "obstacle"
+    arr = c.array(top, key)
+    half = script.ground_size / 2.0
+    out = []
+    for item, line in zip(arr, arr.item_lines, strict=True):
+        c.keys(item, BOX_KEYS if is_box else PLACED_KEYS, kind, line)
+        name = c.name(item, kind, line, taken)
+        at = c.point(item, "at", f"{kind} {name!r}", line)
+        if not script.inside(at):
+            c.fail(f"{kind} {name!r} at ({at[0]:g}, {at[1]:g}) is outside the ground "
+                   f"(the planning grid is {script.ground_size:g} m square, "
+                   f"x and y within +-{half:g})", item.key_lines.get("at", line))
+        out.append(_check_box(c, item, kind, name, at, line) if is_box
+                   else Placed(name=name, at=at, line=line))
+    return out
+
+
+def _check_box(c: _Checker, item, kind: str, name: str, at, line: int) -> Box:
+    size = c.point(item, "size", f"{kind} on line {line}", line, default=(1.0, 1.0))
+    if min(size) <= 0:
+        c.fail(f"{kind} {name!r} size must be positive, got {list(size)}",
+               item.key_lines.get("size", line))
+    return Box(name=name, at=at, line=line, size=size,
+               angle=float(c.number(item, "angle", 0.0, f"{kind} {name!r}")),
+               height=float(c.number(item, "height", 1.2, f"{kind} {name!r}", 0.01, 100.0)))
+
+
+def _check_commands(c: _Checker, top, script: DemoScript, base: Path, grammar, clips,
+                    check_files: bool) -> None:
+    """``"commands"``: each at a frame in range, with one source, naming what the scene has."""
     names = script.names()
     arr = c.array(top, "commands")
-    for item, line in zip(arr, arr.item_lines):
+    for item, line in zip(arr, arr.item_lines, strict=True):
         c.keys(item, COMMAND_KEYS, "a command", line)
         if "frame" not in item:
             c.fail("a command needs \"frame\": the frame it is given at", line)
@@ -349,28 +379,10 @@ def parse_script(text: str, path: str = "<script>", *, grammar=None, clips=(),
                    "(a command dict)", line)
         cmd = ScriptCommand(frame=frame, line=line)
         if "wav" in item:
-            wav = item["wav"]
-            if not isinstance(wav, str) or not wav:
-                c.fail(f"\"wav\" must be a file path, got {json.dumps(wav)}", item.key_lines["wav"])
-            cmd.wav = (base / wav) if not Path(wav).is_absolute() else Path(wav)
-            if check_files and not cmd.wav.is_file():
-                c.fail(f"WAV file not found: {cmd.wav}", item.key_lines["wav"])
-            if check_files:
-                problem = _wav_problem(cmd.wav)
-                if problem:
-                    c.fail(f"{cmd.wav}: {problem}", item.key_lines["wav"])
+            cmd.wav = _check_wav(c, item, base, check_files)
         if "text" in item:
-            text_ = item["text"]
-            if not isinstance(text_, str):
-                c.fail(f"\"text\" must be text, got {json.dumps(text_)}", item.key_lines["text"])
-            cmd.text = text_
-            cmd.command = grammar.parse(text_, names=names, clips=clips, loose=True)
-            if cmd.command is None:
-                c.fail(f"{text_!r} is not a command; try e.g. \"walk\", \"go to the target\", "
-                       f"\"add an obstacle\", \"select character two\", \"run\", \"stop\"",
-                       item.key_lines["text"])
+            cmd.text, cmd.command = _check_text(c, item, grammar, names, clips)
         if "command" in item:
-            from .commands import validate_command
             try:
                 cmd.command = validate_command(item["command"])
             except VoiceAnimError as err:
@@ -378,12 +390,36 @@ def parse_script(text: str, path: str = "<script>", *, grammar=None, clips=(),
         if cmd.command is not None:
             _check_refs(c, script, cmd, item)
         script.commands.append(cmd)
-    return script
+
+
+def _check_wav(c: _Checker, item, base: Path, check_files: bool) -> Path:
+    wav = item["wav"]
+    if not isinstance(wav, str) or not wav:
+        c.fail(f"\"wav\" must be a file path, got {json.dumps(wav)}", item.key_lines["wav"])
+    path = (base / wav) if not Path(wav).is_absolute() else Path(wav)
+    if check_files and not path.is_file():
+        c.fail(f"WAV file not found: {path}", item.key_lines["wav"])
+    if check_files:
+        problem = _wav_problem(path)
+        if problem:
+            c.fail(f"{path}: {problem}", item.key_lines["wav"])
+    return path
+
+
+def _check_text(c: _Checker, item, grammar, names, clips) -> tuple[str, dict]:
+    text_ = item["text"]
+    if not isinstance(text_, str):
+        c.fail(f"\"text\" must be text, got {json.dumps(text_)}", item.key_lines["text"])
+    command = grammar.parse(text_, names=names, clips=clips, loose=True)
+    if command is None:
+        c.fail(f"{text_!r} is not a command; try e.g. \"walk\", \"go to the target\", "
+               f"\"add an obstacle\", \"select character two\", \"run\", \"stop\"",
+               item.key_lines["text"])
+    return text_, command
 
 
 def _wav_problem(path: Path) -> str:
     """Why ``path`` is no usable WAV recording ("" when it is one)."""
-    import wave
     try:
         with wave.open(str(path), "rb") as w:
             if w.getsampwidth() != 2 or w.getnframes() == 0:

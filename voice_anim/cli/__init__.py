@@ -8,6 +8,8 @@ from __future__ import annotations
 import importlib
 import sys
 
+from .. import __version__
+
 # command -> (module, one-line help). Each module exposes main(argv: list[str]) -> int.
 COMMANDS = {
     "retarget": ("retarget", "retarget BVH files onto the Voice Anim rig"),
@@ -29,7 +31,6 @@ def main(argv: list[str] | None = None) -> int:
         print(_usage())
         return 0 if argv else 2
     if argv[0] in ("-V", "--version"):
-        from .. import __version__
         print(__version__)
         return 0
     name = argv[0]

@@ -22,8 +22,8 @@ import sys
 from pathlib import Path
 
 from ..errors import DependencyMissing, VoiceAnimError
+from ..voice.grammar import load_grammar
 from .addon import SOURCE_MODULE, source_addon
-
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -67,7 +67,6 @@ def parse_command(text: str, names=()) -> tuple[int, dict]:
         if not isinstance(command, dict) or "action" not in command:
             raise VoiceAnimError(f"--command {text!r}: a command dict needs an \"action\" key")
         return frame, command
-    from ..voice.grammar import load_grammar
     command = load_grammar("en").parse(body, names=names, loose=True)
     if command is None:
         raise VoiceAnimError(f"--command {text!r}: {body!r} is not a command; try e.g. "

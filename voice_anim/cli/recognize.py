@@ -11,6 +11,7 @@ import json
 import sys
 
 from ..errors import DependencyMissing, SpeechError
+from ..voice import speech
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -33,7 +34,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from ..voice import speech
     engine = args.engine or speech.default_engine(args.lang, args.model)
     names = [n for n in args.names.split(",") if n.strip()]
     clips = [c for c in args.clips.split(",") if c.strip()]

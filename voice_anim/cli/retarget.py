@@ -25,6 +25,9 @@ import os
 import sys
 import time
 
+from ..errors import VoiceAnimError
+from ..motion.bvh import read_bvh, write_bvh
+from ..motion.retarget import RetargetOptions, result_to_motion, retarget
 from .addon import addon_module
 
 __all__ = ["main", "collect_inputs", "plan_outputs", "retarget_file"]
@@ -100,9 +103,6 @@ def plan_outputs(files: list[str], out_dir: str, ext: str) -> list[str]:
 def retarget_file(path: str, mapping: str = "auto", fps: float | None = None, ik: bool = True,
                   limits: bool = True):
     """Read + retarget one file -> (RetargetResult, seconds)."""
-    from ..motion.bvh import read_bvh
-    from ..motion.retarget import RetargetOptions, retarget
-
     t0 = time.perf_counter()
     motion = read_bvh(path)
     opts = RetargetOptions(fps=fps, ik_legs=ik, foot_lock=ik, limits=limits)
@@ -119,9 +119,6 @@ def _work(job) -> dict:
     path, out_path, args = job
     entry = {"input": path, "output": out_path, "status": "failed"}
     try:
-        from ..motion.bvh import write_bvh
-        from ..motion.retarget import result_to_motion
-
         if os.path.exists(out_path) and not args["force"]:
             raise FileExistsError(f"{out_path} exists; use --force to overwrite it")
         result, seconds = retarget_file(path, args["mapping"], args["fps"], args["ik"], args["limits"])
@@ -144,7 +141,6 @@ def _work(job) -> dict:
 
 
 def _is_ours(exc) -> bool:
-    from ..errors import VoiceAnimError
     return isinstance(exc, (VoiceAnimError, FileExistsError))
 
 
@@ -210,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
     outs = plan_outputs(files, args.out, args.format)
     shared = {"mapping": _mapping_arg(args.mapping), "fps": args.fps, "force": args.force,
               "format": args.format, "ik": not args.no_ik, "limits": not args.no_limits}
-    jobs = [(f, o, shared) for f, o in zip(files, outs)]
+    jobs = [(f, o, shared) for f, o in zip(files, outs, strict=True)]
     progress = _Progress(len(jobs), not args.quiet)
     entries = []
     if args.jobs > 1 and len(jobs) > 1 and args.format == "bvh":

@@ -1,7 +1,8 @@
 """Benchmark: incremental distance fields and multi-character stepping vs two baselines.
 
-Run:  .venv/bin/python bench/bench_planner.py            (full table, a few minutes)
-      .venv/bin/python bench/bench_planner.py --quick    (smoke run, 64^2 and 128^2)
+Run:  ./run python bench/bench_planner.py            (full table, a few minutes)
+      ./run python bench/bench_planner.py --quick    (smoke run, 64^2 and 128^2)
+      ./run python bench/bench_planner.py --record   (also writes the table into docs/tuning.md)
 
 Part 1 - one new obstacle (a 1 m box, random place) on a map with ~10% random boxes:
   ours incremental ``DistanceField.update()`` vs
@@ -25,22 +26,17 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 import time
 
 import numpy as np
+from scipy.sparse.csgraph import dijkstra
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, ROOT)
-sys.path.insert(0, os.path.join(ROOT, "tests"))
-
-from planner_reference import build_graph  # noqa: E402
-from scipy.sparse.csgraph import dijkstra  # noqa: E402
-
-from voice_anim.navigation.simulation import ObstacleSpec, SimConfig, Simulation  # noqa: E402
+from devtools import record
+from devtools.planner_reference import build_graph
 from voice_anim.navigation.distance_field import DistanceField
-from voice_anim.navigation.grid import Grid, octile  # noqa: E402
+from voice_anim.navigation.grid import Grid, octile
+from voice_anim.navigation.simulation import ObstacleSpec, SimConfig, Simulation
 
 CELL = 0.25  # metres per cell
 
@@ -139,7 +135,7 @@ def bench_step(n: int, chars: int, frames: int, rng, pyastar2d) -> dict:
     sim.step(1 / 24)  # builds the four fields (full computes, not timed as a frame)
     times, worst = [], np.inf
     r2 = 2 * sim.config.radius
-    for k in range(frames):
+    for _ in range(frames):
         t = time.perf_counter()
         sim.step(1 / 24)
         times.append(time.perf_counter() - t)
@@ -251,4 +247,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    sys.exit(record.run_main(main, "bench_planner", "./run python bench/bench_planner.py"))

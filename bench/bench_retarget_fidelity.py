@@ -1,9 +1,9 @@
-"""Fidelity benchmark: retarget EVERY humanoid BVH in /work/shared/mocap and print the metrics.
+"""Fidelity benchmark: retarget EVERY humanoid BVH in ../shared/mocap and print the metrics.
 
-    .venv/bin/python bench/bench_retarget_fidelity.py [--quick] [--mocap DIR]
+    ./run python bench/bench_retarget_fidelity.py [--quick] [--record] [--mocap DIR]
 
 Per file: mean / p95 bone-direction error (deg), skating share of contact frames, penetration
-share of frames, root path ratio, satisfactory (issue 3 targets: <= 3 deg mean, <= 10 deg p95,
+share of frames, root path ratio, satisfactory (``metrics.TARGETS``: <= 3 deg mean, <= 10 deg p95,
 <= 2 % skating, <= 1 % penetration, ratio 0.9-1.1), and the same metrics for an in-run NAIVE
 baseline (local rotations copied by name into the rig joints, no rest alignment, no direction
 correction, unscaled root, no IK). Also the time of parse + retarget + IK + BVH write, and the
@@ -21,14 +21,15 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
-
-from voice_anim.motion import bvh, contacts, rotations as rot  # noqa: E402
-from voice_anim.errors import MappingError  # noqa: E402
-from voice_anim.motion.mapping import resolve_mapping  # noqa: E402
-from voice_anim.motion.metrics import TARGETS, evaluate  # noqa: E402
+from devtools import record
+from devtools.paths import MOCAP
+from voice_anim.errors import MappingError
+from voice_anim.motion import bvh, contacts
+from voice_anim.motion import rotations as rot
+from voice_anim.motion.mapping import resolve_mapping
+from voice_anim.motion.metrics import TARGETS, evaluate
 from voice_anim.motion.retarget import RetargetResult, _Solver, result_to_motion, retarget, source_skeleton
-from voice_anim.motion.rig import RIG  # noqa: E402
+from voice_anim.motion.rig import RIG
 
 
 def naive(motion) -> tuple[RetargetResult, object, object]:
@@ -75,7 +76,7 @@ def speed_table(mocap: str, repeats: int = 3) -> None:
         t2 = time.perf_counter()
         bvh.write_bvh(os.path.join(tmp, "out.bvh"), result_to_motion(r))
         t3 = time.perf_counter()
-        nv = naive(m)
+        naive(m)
         t4 = time.perf_counter()
         rows.append((t1 - t0, t2 - t1, t3 - t2, t3 - t0, t4 - t3))
     best = np.min(np.array(rows), axis=0)
@@ -102,7 +103,7 @@ def humanoid_files(root: str, quick: bool) -> list[str]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--mocap", default="/work/shared/mocap")
+    ap.add_argument("--mocap", default=str(MOCAP))
     args = ap.parse_args(argv)
     speed_table(args.mocap, 1 if args.quick else 3)
     files = humanoid_files(args.mocap, args.quick)
@@ -132,7 +133,8 @@ def main(argv=None) -> int:
 
         def fmt(x):
             return (f"{x['bone_dir_mean_deg']:5.2f} {x['bone_dir_p95_deg']:5.1f} {100 * x['skate_share']:5.1f}% "
-                    f"{100 * x['penetration_share']:5.1f}% {x['root_path_ratio']:5.2f} {x['orientation_mean_deg']:5.1f} "
+                    f"{100 * x['penetration_share']:5.1f}% {x['root_path_ratio']:5.2f} "
+                    f"{x['orientation_mean_deg']:5.1f} "
                     f"{'yes' if x['satisfactory'] else 'NO':>3}")
         print(f"{rel[:44]:44} {mt['frames']:6d} {ms:6.0f} | {fmt(mt)} | naive: {fmt(nv)}")
 
@@ -165,4 +167,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(record.run_main(main, "bench_retarget_fidelity", "./run python bench/bench_retarget_fidelity.py"))

@@ -25,8 +25,8 @@ constraints (the conservative choice: it makes the baseline faster, never ours).
 timing is the best of ``--repeat`` runs (the machine is shared; best-of is the least noisy).
 Ratios are baseline seconds / our seconds; the goals are >= 10x for (a)/(b1) and for (c).
 
-    .venv/bin/python bench/bench_retarget_speed.py            # full run
-    .venv/bin/python bench/bench_retarget_speed.py --quick    # smoke run on a short clip
+    ./run python bench/bench_retarget_speed.py            # full run
+    ./run python bench/bench_retarget_speed.py --quick    # smoke run on a short clip
 """
 from __future__ import annotations
 
@@ -38,8 +38,8 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-MOCAP = ROOT.parent / "shared" / "mocap"
+from devtools.paths import MOCAP, ROOT
+
 PACKAGE = "voice_anim_addon"
 
 
@@ -124,7 +124,7 @@ def blender_route(bpy, addon, path: Path, mapping, limits: bool = False) -> tupl
 
 
 def ours_bvh(path: Path, out: Path, metrics: bool = False):
-    from voice_anim_addon.voice_anim import bvh, retarget
+    from voice_anim_addon.voice_anim.motion import bvh, retarget
     motion = bvh.read_bvh(path)
     res = retarget.retarget(motion, options=retarget.RetargetOptions(compute_metrics=metrics))
     bvh.write_bvh(out, retarget.result_to_motion(res))
@@ -132,22 +132,22 @@ def ours_bvh(path: Path, out: Path, metrics: bool = False):
 
 
 def ours_action(bpy, path: Path, rig):
-    from voice_anim_addon.voice_anim import bvh, retarget
-    from voice_anim_addon.operators.retarget import add_clip
+    from voice_anim_addon.operators.motion.retarget import add_clip
+    from voice_anim_addon.voice_anim.motion import bvh, retarget
     motion = bvh.read_bvh(path)
     res = retarget.retarget(motion, options=retarget.RetargetOptions(compute_metrics=False))
     return add_clip(rig, res, path.stem, bpy.context.scene, str(path), update_duration=False)
 
 
 def keys_bulk(bpy, rig, res):
-    from voice_anim_addon.operators.retarget import write_result_action
+    from voice_anim_addon.operators.motion.retarget import write_result_action
     return write_result_action(rig, res, "bulk", 1)
 
 
 def keys_insert_loop(bpy, rig, res):
     """The slow path: set each pose bone per frame and call keyframe_insert."""
-    from voice_anim_addon.operators.retarget import pose_channels
     from voice_anim_addon.operators import keys
+    from voice_anim_addon.operators.motion.retarget import pose_channels
     action = keys.new_action("insert_loop", slot_name=rig.name)
     keys.assign_action(rig, action)
     channels = pose_channels(res, rig)
@@ -195,7 +195,8 @@ def run(args, repeat: int, path: Path, label) -> int:
 
     import bpy
     addon = load_addon()
-    from voice_anim_addon.voice_anim import bvh, mapping as mapping_mod, retarget
+    from voice_anim_addon.voice_anim.motion import bvh, retarget
+    from voice_anim_addon.voice_anim.motion import mapping as mapping_mod
 
     motion = bvh.read_bvh(path)
     mp = mapping_mod.resolve_mapping(bvh.normalize(motion), "auto")
@@ -218,7 +219,7 @@ def run(args, repeat: int, path: Path, label) -> int:
             t_b1m = min(t_b1m, best_of(1, lambda: ours_bvh(path, out, metrics=True))[0])
             reset_scene(bpy)
             rig = make_rig(bpy, addon)
-            s, _ = best_of(1, lambda: ours_action(bpy, path, rig))
+            s, _ = best_of(1, lambda rig=rig: ours_action(bpy, path, rig))
             t_b2 = min(t_b2, s)
     rows = [("(a) Blender: import_anim.bvh + Copy Rot/Loc + nla.bake visual", t_blender, None),
             ("(a') same onto our character (with its Limit Rotation constraints)", t_limits, "info"),
@@ -250,8 +251,8 @@ def run(args, repeat: int, path: Path, label) -> int:
     print(f"{'(c1) bulk: keyframe_points.add + foreach_set + update':66s} {t_bulk:9.3f} "
           f"{1e6 * t_bulk / n_keys:9.2f} {t_loop / t_bulk:8.1f}x")
     # where our time goes (each stage best of --repeat, same clip)
-    from voice_anim_addon.voice_anim import bvh as bvh_mod
-    from voice_anim_addon.operators.retarget import add_clip
+    from voice_anim_addon.operators.motion.retarget import add_clip
+    from voice_anim_addon.voice_anim.motion import bvh as bvh_mod
     opts = retarget.RetargetOptions(compute_metrics=False)
     t_parse, parsed = best_of(repeat, lambda: bvh_mod.read_bvh(path))
     t_ret, res2 = best_of(repeat, lambda: retarget.retarget(parsed, options=opts))

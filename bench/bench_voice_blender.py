@@ -1,7 +1,7 @@
 """Benchmark: the Blender voice path, end of speech -> command in the scene's queue.
 
-Run:  .venv/bin/python bench/bench_voice_blender.py           (3 voices x 8 commands, ~2 min)
-      .venv/bin/python bench/bench_voice_blender.py --quick   (1 voice x 4 commands)
+Run:  ./run python bench/bench_voice_blender.py           (3 voices x 8 commands, ~2 min)
+      ./run python bench/bench_voice_blender.py --quick   (1 voice x 4 commands)
 
 What runs is what a user runs: the extension is built and installed into a temporary Blender
 profile (the bpy module), Start Listening reads a WAV file in real time (paced like a
@@ -34,12 +34,10 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "tests"))
-sys.path.insert(0, str(ROOT / "scripts"))
-os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="voice_anim_bench_"))
+from devtools import audio
 
-import audio  # noqa: E402  tests/audio.py: espeak-ng synthesis
+# The isolated Blender profile must be chosen before bpy is first imported.
+os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="voice_anim_bench_"))
 
 ADDON = "bl_ext.user_default.voice_anim"
 COMMANDS = [
@@ -57,7 +55,7 @@ GAP = 1.5
 
 
 def install(bpy) -> None:
-    import build
+    from scripts import build
 
     zips = build.build(Path(tempfile.mkdtemp(prefix="voice_anim_dist_")), ["linux-x64"])
     result = bpy.ops.extensions.package_install_files(filepath=str(zips[0]), repo="user_default",

@@ -2,12 +2,15 @@
 
 Blender tests run against the real ``bpy`` module from PyPI, with the extension built by
 ``scripts/build.py`` and installed from its zip into an isolated user profile, the way a user
-installs it ("Install from Disk"). Core tests need none of this and never import bpy.
+installs it ("Install from Disk"). Core tests (``tests/core/``) need none of this and never
+import bpy; Blender tests are in ``tests/blender/``, shared helpers in ``tests/support/``.
 
 * ``addon`` (session): build, install, enable; returns the module name
   (``bl_ext.user_default.voice_anim``).
 * ``blender`` (function): factory settings (preferences included), the add-on enabled again,
   and yields ``bpy``. Every test that touches bpy data uses it.
+* ``mocap`` (function): the shared mocap corpus (``../shared/mocap``), or skip.
+* ``server`` (function): a model server on 127.0.0.1 (``tests/support/model_server.py``).
 """
 from __future__ import annotations
 
@@ -18,17 +21,18 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
-SHARED = ROOT.parent / "shared"
-MOCAP = SHARED / "mocap"
-VOICE = SHARED / "voice"
+ROOT = Path(__file__).resolve().parents[1]
+# The one sys.path edit of the suite: from the project root, `voice_anim` (the bpy-free core),
+# `devtools` and `tests.support` import; from scripts/, `build` and `wheels`.
+sys.path[:0] = [str(ROOT), str(ROOT / "scripts")]
+
+from devtools.paths import MOCAP  # noqa: E402
+from tests.support import ADDON_MODULE  # noqa: E402
+from tests.support.model_server import ModelServer  # noqa: E402
 
 # The isolated Blender profile must be chosen before bpy is first imported anywhere.
 _PROFILE = tempfile.mkdtemp(prefix="voice_anim_profile_")
 os.environ["BLENDER_USER_RESOURCES"] = _PROFILE
-sys.path.insert(0, str(ROOT))  # the bpy-free core is importable as `voice_anim`
-
-ADDON_MODULE = "bl_ext.user_default.voice_anim"
 
 
 def pytest_report_header(config):
@@ -37,7 +41,6 @@ def pytest_report_header(config):
 
 @pytest.fixture(scope="session")
 def built_zip(tmp_path_factory) -> Path:
-    sys.path.insert(0, str(ROOT / "scripts"))
     import build  # scripts/build.py
 
     out = tmp_path_factory.mktemp("dist")
@@ -83,3 +86,10 @@ def mocap() -> Path:
     if not MOCAP.is_dir():
         pytest.skip(f"shared mocap corpus not found at {MOCAP}")
     return MOCAP
+
+
+@pytest.fixture
+def server():
+    s = ModelServer()
+    yield s
+    s.close()

@@ -4,10 +4,13 @@ import os
 import numpy as np
 import pytest
 
-from voice_anim.motion import bvh, retarget as rt, rotations as rot
+from devtools import paths
+from voice_anim.motion import bvh
+from voice_anim.motion import retarget as rt
+from voice_anim.motion import rotations as rot
 from voice_anim.motion.rig import JOINT_NAMES, RIG
 
-MOCAP = "/work/shared/mocap"
+MOCAP = str(paths.MOCAP)
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +54,8 @@ def test_locked_axes_zero_and_knees_bend_one_way(walk):
                 assert np.allclose(r.euler[:, j, k], 0.0, atol=1e-9), (joint.name, axis)
     for side in ("Left", "Right"):
         knee = r.euler[:, RIG.index(f"{side}_Shin"), 0]
-        assert knee.min() >= -1e-9 and knee.max() <= np.radians(RIG.joints[RIG.index(f"{side}_Shin")].limits["X"][1]) + 1e-9
+        hinge_max = np.radians(RIG.joints[RIG.index(f"{side}_Shin")].limits["X"][1])
+        assert knee.min() >= -1e-9 and knee.max() <= hinge_max + 1e-9
 
 
 def test_euler_matches_quaternions_and_is_continuous(walk):
@@ -108,7 +112,6 @@ def test_fps_option_resamples():
 def test_no_per_frame_loop_scaling():
     """Vectorization sanity (not timing): a 10x longer clip gives the same per-frame result."""
     m = bvh.read_bvh(f"{MOCAP}/cmu/09_01.bvh")
-    r1 = rt.retarget(m, options=rt.RetargetOptions(ik_legs=False))
     long = m.subset_frames(np.tile(np.arange(m.n_frames), 3))
     r3 = rt.retarget(long, options=rt.RetargetOptions(ik_legs=False, ground=False))
     r1g = rt.retarget(m, options=rt.RetargetOptions(ik_legs=False, ground=False))
@@ -286,7 +289,7 @@ def test_fast_rotation_paths_equal_the_array_functions():
     rows = rng.normal(size=(6, 40))
     rows[1], rows[3], rows[4, ::2], rows[5, 7] = 0.0, -0.0, -0.0, np.nan
     for x in (rows, rows[1], rows[3], rows[0], np.zeros((3, 4, 5)), np.array(0.25), np.array([])):
-        for got, want in zip(rot.cos_sin(x), (np.cos(x), np.sin(x))):
+        for got, want in zip(rot.cos_sin(x), (np.cos(x), np.sin(x)), strict=True):
             assert got.shape == want.shape and np.array_equal(got, want, equal_nan=True)
             assert np.array_equal(np.signbit(got), np.signbit(want))
     # unwrap: columns with and without steps of pi, -0.0, nan, one frame
@@ -410,7 +413,7 @@ def test_in_place_component_helpers_equal_the_plain_formulas():
     def same(a, b):
         a, b = (a if isinstance(a, tuple) else (a,)), (b if isinstance(b, tuple) else (b,))
         return all(np.shape(x) == np.shape(y) and np.array_equal(x, y) and
-                   np.array_equal(np.signbit(x), np.signbit(y)) for x, y in zip(a, b))
+                   np.array_equal(np.signbit(x), np.signbit(y)) for x, y in zip(a, b, strict=False))
 
     def comps(shape, n):
         return tuple(np.float64(rng.normal()) if not shape else rng.normal(size=shape) for _ in range(n))
@@ -441,4 +444,4 @@ def test_in_place_component_helpers_equal_the_plain_formulas():
             for r in range(3):
                 for col in range(3):
                     assert same(rot._qmatrix_entry(*a, r, col), plain_entry(*a, r, col))
-            assert all(same(x, k) for x, k in zip(a + b, keep))
+            assert all(same(x, k) for x, k in zip(a + b, keep, strict=False))

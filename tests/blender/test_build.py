@@ -14,12 +14,11 @@ import sys
 import zipfile
 from pathlib import Path
 
+import build  # scripts/build.py (tests/conftest.py puts scripts/ on sys.path)
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "scripts"))
-import build  # noqa: E402  scripts/build.py
-import wheels  # noqa: E402  scripts/wheels.py
+import wheels  # scripts/wheels.py
+from devtools.paths import ROOT
 
 PY = "%d.%d" % sys.version_info[:2]  # this interpreter = the Blender Python under test
 CP = "cp" + PY.replace(".", "")
@@ -30,7 +29,7 @@ BINARY_PACKAGES = {"cffi", "pocketsphinx"}
 # Shipped by Blender itself (its bundled site-packages); vosk imports requests.
 BLENDER_PROVIDED = ["requests", "urllib3", "idna", "certifi", "charset_normalizer"]
 
-FORBIDDEN_PREFIXES = ("tests/", "bench/", "scripts/", ".venv/", "dist/", ".git/", ".ci/",
+FORBIDDEN_PREFIXES = ("tests/", "bench/", "devtools/", "scripts/", ".venv/", "dist/", ".git/", ".ci/",
                       "out/", ".cache/", ".hypothesis/", ".pytest_cache/")
 FORBIDDEN_FILES = {"run", "requirements-dev.txt", "requirements-runtime.txt", ".gitignore",
                    "pytest.ini"}
@@ -50,7 +49,7 @@ def lock() -> list:
 def zips(tmp_path_factory) -> dict[str, Path]:
     out = tmp_path_factory.mktemp("dist_all")
     paths = build.build(out)
-    return dict(zip(build.read_manifest()["platforms"], paths))
+    return dict(zip(build.read_manifest()["platforms"], paths, strict=True))
 
 
 def zip_names(path: Path) -> list[str]:
@@ -98,7 +97,7 @@ def test_manifest_build_excludes_keep_blender_defaults(manifest):
     assert "__pycache__/" in patterns
     assert {".*", "/.*"} & set(patterns)
     assert {"*.zip", "/*.zip"} & set(patterns)
-    for needed in ("/tests/", "/bench/", "/scripts/", "/wheels/", "/dist/", "/.venv/"):
+    for needed in ("/tests/", "/bench/", "/devtools/", "/scripts/", "/wheels/", "/dist/", "/.venv/"):
         assert needed in patterns, needed
 
 
@@ -110,6 +109,20 @@ def test_manifest_wheels_list_is_the_lock(manifest, lock):
 
 
 def test_blender_validates_source_manifest():
+    build.validate(ROOT)
+
+
+def test_a_blender_on_path_neither_breaks_nor_changes_the_build(tmp_path, monkeypatch):
+    """The build uses the bpy module's extension tool on purpose: a ``blender`` found on PATH
+    (here one that always fails) is never run."""
+    fake = tmp_path / "blender"
+    fake.write_text("#!/bin/sh\necho 'not this blender' >&2\nexit 3\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("PATH", f"{tmp_path}{os.pathsep}{os.environ.get('PATH', '')}")
+    monkeypatch.delenv("VOICE_ANIM_BLENDER", raising=False)
+    assert shutil.which("blender") == str(fake)
+    tool = build.blender_ext_tool()
+    assert str(fake) not in tool and tool[0] == sys.executable, tool
     build.validate(ROOT)
 
 
@@ -315,7 +328,8 @@ def wheel_venv(zips, tmp_path_factory) -> Path:
     subprocess.run([base, "-m", "venv", "--without-pip", str(root / "venv")], check=True)
     python = root / "venv" / "bin" / "python"
     files = _linux_wheels_for_this_python(zips["linux-x64"], root)
-    assert any(f.name.startswith(f"cffi-2.1.1-{CP}") for f in files), files
+    # by tag, not by name: the cp313 wheels carry a build tag (cffi-2.1.1-0-cp313-...)
+    assert any(f.name.startswith("cffi-2.1.1-") and wheels.wheel_pythons(f.name) == {PY} for f in files), files
     subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install", "-q",
                     "--no-index", "--no-deps", "--disable-pip-version-check",
                     *map(str, files)], check=True)

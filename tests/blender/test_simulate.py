@@ -7,23 +7,32 @@ back from the F-curves the bake wrote.
 from __future__ import annotations
 
 import importlib
-import json
 import math
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
+from devtools.paths import ROOT
+from tests.support.scene import clear_objects, make_box, make_character, make_target
+
 RAMP_X = (-2.0, 2.0)      # the ramp rises between these x
 RAMP_TOP = 0.6            # metres
 
 
 def _mod(addon, name):
     return importlib.import_module(f"{addon}.operators.{name}")
+
+
+class _Ops:
+    """The Blender-side modules these tests read: the key layer, the clip helpers, the session."""
+
+    def __init__(self, addon):
+        self.keys = _mod(addon, "keys")
+        self.clips = _mod(addon, "navigation.clips")
+        self.session = _mod(addon, "navigation.session")
 
 
 def ramp_height(x):
@@ -46,53 +55,9 @@ def make_ramp_ground(bpy, half=8.0):
     return obj
 
 
-def clear_objects(bpy):
-    """An empty scene: every object of the factory startup removed."""
-    for obj in list(bpy.data.objects):
-        bpy.data.objects.remove(obj)
-
-
-def make_collection(bpy, name):
-    coll = bpy.data.collections.get(name) or bpy.data.collections.new(name)
-    if coll.name not in bpy.context.scene.collection.children:
-        bpy.context.scene.collection.children.link(coll)
-    return coll
-
-
-def make_box(bpy, name, center, size, angle=0.0, height=1.0):
-    mesh = bpy.data.meshes.new(name)
-    hx, hy = size[0] / 2, size[1] / 2
-    verts = [(-hx, -hy, 0), (hx, -hy, 0), (hx, hy, 0), (-hx, hy, 0),
-             (-hx, -hy, height), (hx, -hy, height), (hx, hy, height), (-hx, hy, height)]
-    faces = [(0, 3, 2, 1), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7)]
-    mesh.from_pydata(verts, [], faces)
-    obj = bpy.data.objects.new(name, mesh)
-    obj.location = (center[0], center[1], 0.0)
-    obj.rotation_euler = (0.0, 0.0, angle)
-    make_collection(bpy, "Voice Anim Obstacles").objects.link(obj)
-    return obj
-
-
-def make_target(bpy, name, xy):
-    obj = bpy.data.objects.new(name, None)
-    obj.location = (xy[0], xy[1], 0.0)
-    make_collection(bpy, "Voice Anim Targets").objects.link(obj)
-    return obj
-
-
-def make_character(bpy, name, xy, heading=0.0):
-    """An empty flagged as a navigating character, facing ``heading`` (forward = local -Y)."""
-    obj = bpy.data.objects.new(name, None)
-    obj.location = (xy[0], xy[1], 0.0)
-    obj.rotation_euler = (0.0, 0.0, heading + math.pi / 2)
-    obj.voice_anim.nav.is_character = True
-    bpy.context.scene.collection.objects.link(obj)
-    return obj
-
-
-def baked(obj, simulate_mod):
-    frames, loc = simulate_mod.read_fcurves(obj, "location", 3)
-    _, rot = simulate_mod.read_fcurves(obj, "rotation_euler", 3)
+def baked(obj, ops):
+    frames, loc = ops.keys.object_keys(obj, "location", 3)
+    _, rot = ops.keys.object_keys(obj, "rotation_euler", 3)
     return frames, loc, rot
 
 
@@ -109,7 +74,7 @@ def box_distance(p, center, size, angle):
 
 def test_bake_three_characters_ramp_obstacles_mid_run(blender, addon):
     bpy = blender
-    sim_mod = _mod(addon, "simulate")
+    sim_mod = _Ops(addon)
     queue = _mod(addon, "command_queue")
     scene = bpy.context.scene
     clear_objects(bpy)
@@ -179,7 +144,7 @@ def test_bake_three_characters_ramp_obstacles_mid_run(blender, addon):
     # stride matching: the keyed clip rate times the clip's root speed is the root speed
     speeds = {}
     for obj in chars:
-        frames, rate = sim_mod.read_fcurves(obj, f'["{sim_mod.CLIP_RATE_PROP}"]', 1)
+        frames, rate = sim_mod.keys.object_keys(obj, f'["{sim_mod.clips.CLIP_RATE_PROP}"]', 1)
         loc = tracks[obj.name]
         speeds[obj.name] = (np.hypot(*np.diff(loc[:, :2], axis=0).T) * scene.render.fps, rate[1:, 0])
     assert all(len(s) == 329 for s, _ in speeds.values())
@@ -189,21 +154,18 @@ def test_bake_three_characters_ramp_obstacles_mid_run(blender, addon):
 def _synthetic_clip(bpy, sim_mod, keyword, speed, fps, frames=30):
     """An action moving the Hip bone forward at ``speed`` m/s with a bob, tagged as ``keyword``."""
     action = bpy.data.actions.new(f"synthetic {keyword}")
-    action[sim_mod.CLIP_TAG_PROP] = keyword
-    holder = bpy.data.objects.new(f"holder {keyword}", None)   # only to own a slot
+    action[sim_mod.clips.CLIP_TAG_PROP] = keyword
     t = np.arange(1, frames + 1, dtype=float)
     values = np.stack([np.zeros_like(t), 0.03 * np.sin(t / frames * 4 * math.pi),
                        -speed * (t - 1) / fps], axis=1)
-    sim_mod.write_fcurves(holder, action, 'pose.bones["Hip"].location', t, values, group="Hip")
-    holder.animation_data.action = None
-    bpy.data.objects.remove(holder)
+    sim_mod.keys.write_fcurves(action, 'pose.bones["Hip"].location', 3, t, values, group="Hip")
     action.use_fake_user = True
     return action
 
 
 def test_bake_lays_stride_matched_clips_without_foot_sliding(blender, addon):
     bpy = blender
-    sim_mod = _mod(addon, "simulate")
+    sim_mod = _Ops(addon)
     queue = _mod(addon, "command_queue")
     scene = bpy.context.scene
     fps = scene.render.fps / scene.render.fps_base
@@ -226,18 +188,18 @@ def test_bake_lays_stride_matched_clips_without_foot_sliding(blender, addon):
 
     frames, loc, _ = baked(hero, sim_mod)
     speed = np.r_[0.0, np.hypot(*np.diff(loc[:, :2], axis=0).T) * fps]
-    _, rate = sim_mod.read_fcurves(hero, f'["{sim_mod.CLIP_RATE_PROP}"]', 1)
-    strips = [s for t in hero.animation_data.nla_tracks if t.name in sim_mod.TRACK_CLIPS
+    _, rate = sim_mod.keys.object_keys(hero, f'["{sim_mod.clips.CLIP_RATE_PROP}"]', 1)
+    strips = [s for t in hero.animation_data.nla_tracks if t.name in sim_mod.clips.TRACK_CLIPS
               for s in t.strips]
-    walking = [s for s in strips if s.action.get(sim_mod.IN_PLACE_PROP) == "synthetic walk"]
+    walking = [s for s in strips if s.action.get(sim_mod.clips.IN_PLACE_PROP) == "synthetic walk"]
     assert walking, [s.name for s in strips]
     in_place = walking[0].action
     assert in_place["voice_anim_root_speed"] == pytest.approx(walk_speed, rel=1e-3)
     # the in-place copy has no travel left; the source clip is untouched
-    _, hip = sim_mod.read_fcurves_of_action(in_place, 'pose.bones["Hip"].location', 3)
+    _, hip = sim_mod.keys.read_keys(in_place, 'pose.bones["Hip"].location', 3)
     assert abs(hip[-1, 2] - hip[0, 2]) < 1e-6
     source = bpy.data.actions["synthetic walk"]
-    _, src = sim_mod.read_fcurves_of_action(source, 'pose.bones["Hip"].location', 3)
+    _, src = sim_mod.keys.read_keys(source, 'pose.bones["Hip"].location', 3)
     assert abs(src[-1, 2] - src[0, 2]) > 0.5
     # no foot sliding: over each walking strip, ground covered = clip root motion played
     # (clip speed / strip scale), within 5%
@@ -258,7 +220,7 @@ def test_bake_lays_stride_matched_clips_without_foot_sliding(blender, addon):
 
 def test_unreachable_target_reports_status_without_exception(blender, addon):
     bpy = blender
-    sim_mod = _mod(addon, "simulate")
+    sim_mod = _Ops(addon)
     scene = bpy.context.scene
     clear_objects(bpy)
     nav = scene.voice_anim.nav
@@ -299,7 +261,7 @@ def _keyed_walker(bpy, sim_mod):
 
 def test_cancel_restores_the_scene(blender, addon):
     bpy = blender
-    sim_mod = _mod(addon, "simulate")
+    sim_mod = _Ops(addon)
     queue = _mod(addon, "command_queue")
     scene = bpy.context.scene
     clear_objects(bpy)
@@ -308,7 +270,7 @@ def test_cancel_restores_the_scene(blender, addon):
     walker = _keyed_walker(bpy, sim_mod)
     scene.frame_set(5)
     before_action = walker.animation_data.action
-    before_keys = sim_mod.read_fcurves(walker, "location", 3)
+    before_keys = sim_mod.keys.object_keys(walker, "location", 3)
     before_loc = tuple(walker.location)
     queue.push_command(scene, {"action": "go_to", "target": "target"}, frame=5)
     queue.push_command(scene, {"action": "add_obstacle"}, frame=8)
@@ -318,18 +280,18 @@ def test_cancel_restores_the_scene(blender, addon):
     pending_before = queue.pending(scene)
     actions_before = set(bpy.data.actions.keys())
 
-    session = sim_mod.SimulationSession(scene, live=True)   # the modal's path, keyed per frame
+    session = sim_mod.session.SimulationSession(scene, live=True)   # the modal's path, keyed per frame
     session.begin(bpy.context)
     for frame in range(5, 30):
         scene.frame_set(frame)
         session.step_frame(bpy.context, frame)
     assert walker.animation_data.action is not before_action
     assert "Crate" not in scene.objects
-    assert len(sim_mod.read_fcurves(walker, "location", 3)[0]) == 25
+    assert len(sim_mod.keys.object_keys(walker, "location", 3)[0]) == 25
     session.restore()
 
     assert walker.animation_data.action is before_action
-    frames, values = sim_mod.read_fcurves(walker, "location", 3)
+    frames, values = sim_mod.keys.object_keys(walker, "location", 3)
     assert np.array_equal(frames, before_keys[0]) and np.array_equal(values, before_keys[1])
     assert tuple(walker.location) == pytest.approx(before_loc)
     assert scene.frame_current == 5
@@ -342,14 +304,14 @@ def test_cancel_restores_the_scene(blender, addon):
 
 def test_bake_keeps_previous_keys_and_undo_of_commands(blender, addon):
     bpy = blender
-    sim_mod = _mod(addon, "simulate")
+    sim_mod = _Ops(addon)
     queue = _mod(addon, "command_queue")
     scene = bpy.context.scene
     clear_objects(bpy)
     make_target(bpy, "T", (3.0, 0.0))
     walker = _keyed_walker(bpy, sim_mod)
     previous = walker.animation_data.action
-    keys = sim_mod.read_fcurves(walker, "location", 3)
+    keys = sim_mod.keys.object_keys(walker, "location", 3)
     queue.push_command(scene, {"action": "add_obstacle"}, frame=3)
     queue.push_command(scene, {"action": "undo"}, frame=4)
     scene.frame_start, scene.frame_end = 1, 20
@@ -358,16 +320,16 @@ def test_bake_keeps_previous_keys_and_undo_of_commands(blender, addon):
     assert walker.animation_data.action is not previous
     assert previous.name in bpy.data.actions and previous.use_fake_user
     assert walker.voice_anim.nav.previous_action == previous.name
-    parked = [t for t in walker.animation_data.nla_tracks if t.name == sim_mod.TRACK_BEFORE]
+    parked = [t for t in walker.animation_data.nla_tracks if t.name == sim_mod.session.TRACK_BEFORE]
     assert parked and parked[0].mute and parked[0].strips[0].action is previous
-    frames, values = sim_mod.read_fcurves_of_action(previous, "location", 3)
+    frames, values = sim_mod.keys.read_keys(previous, "location", 3)
     assert np.array_equal(frames, keys[0]) and np.array_equal(values, keys[1])
     # a second bake replaces the first one's output; the user's action stays parked, once
     first_output = walker.animation_data.action.name
     assert bpy.ops.voiceanim.bake_simulation() == {'FINISHED'}
     assert walker.animation_data.action.name != first_output
     assert first_output not in bpy.data.actions
-    parked = [t for t in walker.animation_data.nla_tracks if t.name.startswith(sim_mod.TRACK_BEFORE)]
+    parked = [t for t in walker.animation_data.nla_tracks if t.name.startswith(sim_mod.session.TRACK_BEFORE)]
     assert len(parked) == 1 and parked[0].strips[0].action is previous
     assert walker.voice_anim.nav.previous_action == previous.name
     # ... and it comes back with one click
@@ -411,8 +373,7 @@ def test_cli_bake_writes_a_new_file_and_never_the_input(blender, addon, tmp_path
     bpy.ops.wm.open_mainfile(filepath=str(out))
     obj = bpy.data.objects["Cli"]
     assert obj.animation_data.action.get("voice_anim_navigation")
-    frames, loc = importlib.import_module(f"{addon}.operators.navigation.simulate").read_fcurves(
-        obj, "location", 3)
+    frames, loc = _mod(addon, "keys").object_keys(obj, "location", 3)
     assert len(frames) == 40 and loc[-1, 0] > loc[0, 0] + 1.0
 
 
@@ -438,7 +399,7 @@ def test_library_walk_is_stride_matched_no_foot_sliding(blender, addon):
     """The built-in CMU walk, in place on an NLA strip scaled to the root speed: the stance foot
     stays planted (measured on the evaluated armature), unlike the same clip at its own rate."""
     bpy = blender
-    sim_mod = _mod(addon, "simulate")
+    sim_mod = _Ops(addon)
     scene = bpy.context.scene
     clear_objects(bpy)
     make_target(bpy, "Far", (8.0, 0.0))
@@ -453,9 +414,9 @@ def test_library_walk_is_stride_matched_no_foot_sliding(blender, addon):
     nav.walk_speed = 0.8          # well below the clip's own root speed
     scene.frame_start, scene.frame_end = 1, 120
     assert bpy.ops.voiceanim.bake_simulation() == {'FINISHED'}
-    strips = [s for t in hero.animation_data.nla_tracks if t.name in sim_mod.TRACK_CLIPS
+    strips = [s for t in hero.animation_data.nla_tracks if t.name in sim_mod.clips.TRACK_CLIPS
               for s in t.strips]
-    walk = [s for s in strips if sim_mod.clip_keyword(s.action) == "walk"]
+    walk = [s for s in strips if sim_mod.clips.clip_keyword(s.action) == "walk"]
     assert walk and walk[0].action.get("voice_anim_library") and walk[0].scale > 1.2
     fps = scene.render.fps / scene.render.fps_base
     frames = range(10, 110)

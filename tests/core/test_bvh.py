@@ -4,10 +4,12 @@ import sys
 import numpy as np
 import pytest
 
-from voice_anim.motion import bvh, rotations as rot
+from devtools import paths
 from voice_anim.errors import BVHError
+from voice_anim.motion import bvh
+from voice_anim.motion import rotations as rot
 
-MOCAP = "/work/shared/mocap"
+MOCAP = str(paths.MOCAP)
 
 SMALL = """HIERARCHY
 ROOT Hips
@@ -34,12 +36,11 @@ Frame Time: .0083333
 
 
 def test_core_imports_without_bpy():
-    import importlib
     import subprocess
     code = ("import sys; sys.modules['bpy'] = None\n"
-            "import voice_anim.motion.bvh, voice_anim.motion.retarget, voice_anim.motion.mapping, voice_anim.motion.metrics, "
-            "voice_anim.cli.retarget, voice_anim.motion.ik, voice_anim.motion.contacts")
-    subprocess.run([sys.executable, "-c", code], check=True, cwd="/work/main")
+            "import voice_anim.motion.bvh, voice_anim.motion.retarget, voice_anim.motion.mapping, "
+            "voice_anim.motion.metrics, voice_anim.cli.retarget, voice_anim.motion.ik, voice_anim.motion.contacts")
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=paths.ROOT)
 
 
 def test_small_text_crlf_tabs_leading_dot():
@@ -70,7 +71,8 @@ def test_truncated_last_frame_is_dropped_with_warning():
 
 @pytest.mark.parametrize("bad, line", [
     (SMALL.replace("OFFSET 0 10 0", "OFFSET 0 ten 0"), 8),
-    (SMALL.replace("CHANNELS 6 Xposition Yposition Zposition Xrotation", "CHANNELS 6 Xposition Yposition Zposition Wrotation"), 9),
+    (SMALL.replace("CHANNELS 6 Xposition Yposition Zposition Xrotation",
+                   "CHANNELS 6 Xposition Yposition Zposition Wrotation"), 9),
     (SMALL.replace("1 90 0 0", "1 9x0 0 0"), 20),
     (SMALL.replace("\t}\n}\nMOTION", "\t}\nMOTION"), 15),
 ])

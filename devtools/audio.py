@@ -1,9 +1,9 @@
 """Real test audio: espeak-ng synthesis, noise, and the Speech Commands clips.
 
-Used by the speech tests and by ``bench/bench_speech.py``. Synthesized WAVs are cached in a temp
-folder per user (``VOICE_ANIM_AUDIO_CACHE`` overrides it), keyed by text, voice, speed, noise
-and seed, so a session synthesizes each utterance once. Every file is 16 kHz mono int16 with
-silence around the speech, like a push-to-talk or VAD segment.
+Used by the speech tests and by ``bench/bench_speech.py`` and ``bench/bench_voice_blender.py``.
+Synthesized WAVs are cached in a temp folder per user (``VOICE_ANIM_AUDIO_CACHE`` overrides it),
+keyed by text, voice, speed, noise and seed, so a session synthesizes each utterance once. Every
+file is 16 kHz mono int16 with silence around the speech, like a push-to-talk or VAD segment.
 """
 from __future__ import annotations
 
@@ -18,9 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
+from devtools.paths import VOICE
+
 RATE = 16000
-SPEECH_COMMANDS = Path(os.environ.get("VOICE_ANIM_SPEECH_COMMANDS",
-                                      "/work/shared/voice/speech_commands"))
+SPEECH_COMMANDS = Path(os.environ.get("VOICE_ANIM_SPEECH_COMMANDS", VOICE / "speech_commands"))
 
 #: (espeak-ng voice, words per minute): six+ different synthetic speakers for English.
 EN_VOICES = [("en-us", 165), ("en-gb", 150), ("en+f3", 175), ("en+m7", 140),

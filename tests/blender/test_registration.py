@@ -1,109 +1,19 @@
-"""The foundation: layout, bpy-free core, registration conventions, no leaks."""
+"""Registration against the installed extension: conventions, documented properties, no leaks.
+
+The bpy-free layout checks (the core never imports bpy, relative imports only) are in
+``tests/core/test_layout.py``.
+"""
 from __future__ import annotations
 
-import ast
 import os
-import pkgutil
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
-from conftest import ADDON_MODULE, ROOT
+from devtools.paths import ROOT
+from tests.support import ADDON_MODULE
 
-CORE = ROOT / "voice_anim"
-BLENDER_PACKAGES = ("operators", "panels")
-
-
-def _core_modules() -> list[str]:
-    return sorted(m.name for m in pkgutil.walk_packages([str(CORE)], "voice_anim.")
-                  if not m.name.endswith("__main__"))
-
-
-def test_core_imports_without_bpy():
-    """Every module of voice_anim/ imports with bpy (and mathutils) made unimportable."""
-    modules = _core_modules()
-    assert "voice_anim.motion.rig" in modules
-    code = (
-        "import sys, importlib\n"
-        "sys.modules['bpy'] = None\nsys.modules['mathutils'] = None\nsys.modules['bmesh'] = None\n"
-        f"for name in {modules!r}:\n"
-        "    importlib.import_module(name)\n"
-        "assert sys.modules['bpy'] is None\n"
-        "print('ok')\n"
-    )
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip().endswith("ok")
-
-
-def _python_files(*folders: str) -> list[Path]:
-    files = []
-    for folder in folders:
-        files += sorted((ROOT / folder).rglob("*.py"))
-    return files
-
-
-@pytest.mark.parametrize("path", _python_files("voice_anim", "operators", "panels") + [ROOT / "__init__.py"],
-                         ids=lambda p: str(p.relative_to(ROOT)))
-def test_only_relative_imports_inside_the_package(path):
-    """Extensions load as bl_ext.<repo>.voice_anim, so absolute imports of our own packages break."""
-    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
-    ours = {"voice_anim", "operators", "panels"}
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            for alias in node.names:
-                assert alias.name.split(".")[0] not in ours, f"{path}:{node.lineno}: absolute import {alias.name}"
-        elif isinstance(node, ast.ImportFrom) and node.level == 0:
-            assert (node.module or "").split(".")[0] not in ours, f"{path}:{node.lineno}: absolute import {node.module}"
-
-
-def test_core_never_imports_bpy():
-    """voice_anim/ never imports Blender modules. The one exception: a ``cli_*`` command that
-    drives bpy (``bake``, ``retarget --format blend``) may import it inside a function, so that
-    importing the module itself stays bpy-free."""
-    blender_modules = {"bpy", "mathutils", "bmesh", "bpy_extras", "gpu", "addon_utils"}
-
-    def names_of(node):
-        if isinstance(node, ast.Import):
-            return [a.name for a in node.names]
-        if isinstance(node, ast.ImportFrom) and node.level == 0:
-            return [node.module or ""]
-        return []
-
-    for path in _python_files("voice_anim"):
-        tree = ast.parse(path.read_text(encoding="utf-8"))
-        is_cli = path.name.startswith("cli_")
-        module_level = {id(n) for n in tree.body}
-        for node in ast.walk(tree):
-            for name in names_of(node):
-                if name.split(".")[0] not in blender_modules:
-                    continue
-                assert is_cli and id(node) not in module_level, \
-                    f"{path}:{node.lineno} imports {name}; the core must stay bpy-free"
-
-
-def test_root_init_only_registers():
-    tree = ast.parse((ROOT / "__init__.py").read_text(encoding="utf-8"))
-    functions = [n.name for n in tree.body if isinstance(n, ast.FunctionDef)]
-    assert functions == ["register", "unregister"]
-    others = [n for n in tree.body if not isinstance(n, (ast.FunctionDef, ast.Import, ast.ImportFrom, ast.Expr))]
-    assert not others, "the root __init__.py only imports, registers and unregisters"
-
-
-def test_layout_exists():
-    for rel in ("blender_manifest.toml", "__init__.py", "voice_anim", "operators", "panels", "grammars",
-                "tests", "bench", "README.md", "run", ".ci/run"):
-        assert (ROOT / rel).exists(), rel
-    assert os.access(ROOT / "run", os.X_OK)
-    ci = (ROOT / ".ci" / "run").read_text()
-    assert "./run test" in ci
-    readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    assert "./run demo" in readme and "./run test" in readme
-
-
-# --- registration, against the installed extension -------------------------------------------
 
 def _our_classes(bpy) -> set[str]:
     names = set()

@@ -1,23 +1,23 @@
-"""``./run demo`` (issue 6): the script format, its errors, and a real run whose demo.blend is
+"""``./run demo``: the script format, its errors, and a real run whose demo.blend is
 opened and checked: three characters, collision-free keyed paths that react to the obstacle
 added mid-way, and the pictures."""
 from __future__ import annotations
 
 import json
 import math
-import os
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
+from devtools.paths import ROOT
 from voice_anim.motion import library
 from voice_anim.scenario import ScriptError, load_script, parse_script
 
-ROOT = Path(__file__).resolve().parent.parent
 DEMO = ROOT / "demo" / "script.json"
 CLIPS = library.keywords()
 
@@ -225,7 +225,7 @@ print("JSON" + json.dumps(out))
 """
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
-    return json.loads(next(l for l in r.stdout.splitlines() if l.startswith("JSON"))[4:])
+    return json.loads(next(line for line in r.stdout.splitlines() if line.startswith("JSON"))[4:])
 
 
 def _footprint_distance(points, co):

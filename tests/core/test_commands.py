@@ -1,4 +1,4 @@
-"""The shared command model: exact dict shapes of issue 5, validation messages, queue order."""
+"""The shared command model: the exact dict shapes, validation messages, queue order."""
 from __future__ import annotations
 
 import pytest

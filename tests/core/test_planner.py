@@ -1,21 +1,18 @@
 """Grid and DistanceField: exact octile distances, paths, terrain, bad input, incremental updates.
 
-The reference is scipy.sparse.csgraph.dijkstra on the same graph (tests/planner_reference.py).
+The reference is scipy.sparse.csgraph.dijkstra on the same graph (devtools/planner_reference.py).
 """
 from __future__ import annotations
 
 import math
-import sys
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, __file__.rsplit("/", 1)[0])
-from planner_reference import reference_distances  # noqa: E402
-
-from voice_anim.errors import PlannerError  # noqa: E402
+from devtools.planner_reference import reference_distances
+from voice_anim.errors import PlannerError
 from voice_anim.navigation.distance_field import DistanceField
-from voice_anim.navigation.grid import Grid, octile  # noqa: E402
+from voice_anim.navigation.grid import Grid, octile
 
 SQ2 = math.sqrt(2.0)
 
@@ -143,7 +140,7 @@ def test_path_is_8_connected_optimal_and_ends_at_goal():
     path = f.path(start)
     assert path[0] == start and path[-1] == (29, 29)
     length = 0.0
-    for (x0, y0), (x1, y1) in zip(path, path[1:]):
+    for (x0, y0), (x1, y1) in zip(path, path[1:], strict=False):
         assert max(abs(x1 - x0), abs(y1 - y0)) == 1
         assert g.free[y1, x1]
         if x1 != x0 and y1 != y0:  # no corner cutting

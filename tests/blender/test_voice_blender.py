@@ -15,7 +15,6 @@
 """
 from __future__ import annotations
 
-import hashlib
 import importlib
 import os
 import shutil
@@ -29,14 +28,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from test_download import MODEL, ModelServer, make_model_zip
-
-ROOT = Path(__file__).resolve().parent.parent
-
-
-def sha(data: bytes) -> str:
-    return hashlib.sha256(data).hexdigest()
-
+from devtools import audio
+from devtools.paths import ROOT
+from tests.support.model_server import MODEL, make_model_zip, sha
 
 # -- helpers ---------------------------------------------------------------------------------
 
@@ -75,11 +69,7 @@ def espeak(text: str, path: Path, voice: str = "en-us", speed: int = 165, repeat
 
 
 def write_wav(path: Path, pcm: np.ndarray, rate: int = 16000) -> Path:
-    with wave.open(str(path), "wb") as w:
-        w.setnchannels(1)
-        w.setsampwidth(2)
-        w.setframerate(rate)
-        w.writeframes(pcm.astype(np.int16).tobytes())
+    audio.write_wav(path, pcm, rate)
     return path
 
 
@@ -112,7 +102,7 @@ def start_quiet_listener(bpy, addon, wav_dir):
     prefs_of(bpy, addon).engine = 'POCKETSPHINX'
     before = set(threading.enumerate())
     assert bpy.ops.voiceanim.start_listening() == {'FINISHED'}
-    voice = mod(addon, "voice")
+    voice = mod(addon, "voice.listening")
     assert voice.controller.listening
     assert bpy.app.timers.is_registered(voice.drain_timer)
     threads = new_threads(before)
@@ -199,7 +189,7 @@ def test_wav_turn_left_reaches_the_command_queue_through_the_timer(blender, addo
     settings.wav_realtime = False
     before = set(threading.enumerate())
     assert bpy.ops.voiceanim.start_listening() == {'FINISHED'}
-    voice = mod(addon, "voice")
+    voice = mod(addon, "voice.listening")
     assert settings.listening
     assert bpy.app.timers.is_registered(voice.drain_timer)
     threads = new_threads(before)
@@ -233,7 +223,7 @@ def _hear_korean(bpy, addon, wav_dir, engine, text, name, expected):
     prefs = prefs_of(bpy, addon)
     prefs.engine, prefs.language = engine, 'KO'
     prefs.model_dir = ""  # vosk: falls back to the packaged Korean model
-    voice = mod(addon, "voice")
+    voice = mod(addon, "voice.listening")
     assert not [p for p in voice.dependency_check.check(prefs) if "PocketSphinx" in p]
     settings.source = 'WAV_FILE'
     settings.wav_path = str(espeak(text, wav_dir / name, voice="ko", speed=150, repeat=2))
@@ -274,7 +264,7 @@ def test_start_in_the_background_does_not_block_and_delivers(blender, addon, wav
     settings.source = 'WAV_FILE'
     settings.wav_path = str(espeak("walk", wav_dir / "walk_twice.wav", repeat=2))
     settings.wav_realtime = False
-    voice = mod(addon, "voice")
+    voice = mod(addon, "voice.listening")
     before = set(threading.enumerate())
     session = voice.controller.start(scene, prefs, settings, wait=False)
     try:
@@ -295,7 +285,7 @@ def test_stop_while_the_recognizer_is_loading(blender, addon, wav_dir):
     settings.source = 'WAV_FILE'
     settings.wav_path = str(quiet_wav(wav_dir / "quiet.wav"))
     settings.wav_realtime = True
-    voice = mod(addon, "voice")
+    voice = mod(addon, "voice.listening")
     before = set(threading.enumerate())
     session = voice.controller.start(scene, prefs_of(bpy, addon), settings, wait=False)
     assert voice.controller.stop(scene)  # at once, most likely while still loading
@@ -312,7 +302,7 @@ def test_loading_failure_shows_in_the_sidebar(blender, addon, tmp_path):
     bad.write_bytes(b"this is not a RIFF file at all")
     settings.source = 'WAV_FILE'
     settings.wav_path = str(bad)
-    voice = mod(addon, "voice")
+    voice = mod(addon, "voice.listening")
     voice.controller.start(scene, prefs_of(bpy, addon), settings, wait=False)
     assert drain_until(voice, lambda: not voice.controller.listening, timeout=60)
     assert settings.status and not settings.listening
@@ -332,7 +322,7 @@ def test_push_to_talk_only_hears_while_talking(blender, addon, wav_dir):
     settings.source = 'WAV_FILE'
     settings.wav_path = str(espeak("walk", wav_dir / "walk_twice.wav", repeat=2))
     settings.wav_realtime = True  # paced like a microphone, so talking can start mid-file
-    voice = mod(addon, "voice")
+    voice = mod(addon, "voice.listening")
     assert bpy.ops.voiceanim.talk.poll() is False  # nothing to talk to yet
     assert bpy.ops.voiceanim.start_listening() == {'FINISHED'}
     try:
@@ -403,7 +393,7 @@ def test_loading_a_file_stops_the_listener(blender, addon, wav_dir, tmp_path):
 def test_start_without_a_vosk_model_is_a_clear_error(blender, addon):
     bpy = blender
     prefs = prefs_of(bpy, addon)
-    for entry in mod(addon, "model_download").models_dir().iterdir():
+    for entry in mod(addon, "voice.model_download").models_dir().iterdir():
         shutil.rmtree(entry)
     prefs.engine = 'VOSK'
     prefs.language = 'EN'
@@ -412,7 +402,7 @@ def test_start_without_a_vosk_model_is_a_clear_error(blender, addon):
         bpy.ops.voiceanim.start_listening()
     settings = bpy.context.scene.voice_anim.voice
     assert settings.status and not settings.listening
-    assert not mod(addon, "voice").controller.listening
+    assert not mod(addon, "voice.listening").controller.listening
     print(info.value)
 
 
@@ -423,7 +413,7 @@ def test_start_with_a_missing_wav_is_a_clear_error(blender, addon, tmp_path):
     settings.wav_path = str(tmp_path / "nope.wav")
     with pytest.raises(RuntimeError, match="nope.wav"):
         bpy.ops.voiceanim.start_listening()
-    assert not mod(addon, "voice").controller.listening
+    assert not mod(addon, "voice.listening").controller.listening
 
 
 def test_microphone_without_a_device_is_a_clear_error(blender, addon):
@@ -437,7 +427,7 @@ def test_microphone_without_a_device_is_a_clear_error(blender, addon):
     with pytest.raises(RuntimeError):
         bpy.ops.voiceanim.start_listening()
     assert settings.status
-    assert not mod(addon, "voice").controller.listening
+    assert not mod(addon, "voice.listening").controller.listening
 
 
 # -- preferences -----------------------------------------------------------------------------
@@ -453,7 +443,7 @@ def test_input_device_enum_without_portaudio(blender, addon, monkeypatch):
     assert "sounddevice" in reason or "PortAudio" in reason
     prefs = prefs_of(bpy, addon)
     assert prefs.input_device == 'NONE'
-    problems = mod(addon, "voice").dependency_check.check(prefs)
+    problems = mod(addon, "voice.listening").dependency_check.check(prefs)
     assert reason in problems
     monkeypatch.undo()
     prefs_mod.input_devices.refresh()
@@ -473,22 +463,15 @@ def test_preferences_defaults(blender, addon):
     assert prefs.engine == 'POCKETSPHINX' and prefs.language == 'EN'
     assert prefs.mode == 'CONTINUOUS' and prefs.push_to_talk_key
     assert 0.0 <= prefs.confidence_threshold <= 1.0
-    url, sha256 = mod(addon, "model_download").download_source(prefs)
+    url, sha256 = mod(addon, "voice.model_download").download_source(prefs)
     assert url.endswith("vosk-model-small-en-us-0.15.zip") and len(sha256) == 64
 
 
 # -- download --------------------------------------------------------------------------------
 
 @pytest.fixture
-def server():
-    s = ModelServer()
-    yield s
-    s.close()
-
-
-@pytest.fixture
 def models(blender, addon):
-    folder = mod(addon, "model_download").models_dir()
+    folder = mod(addon, "voice.model_download").models_dir()
     for entry in folder.iterdir():
         shutil.rmtree(entry)
     yield folder
@@ -531,14 +514,14 @@ def test_download_operator_good_then_bad_checksum_404_truncated(blender, addon, 
     prefs.model_url = server.add(f"/{MODEL}.zip", other)
     assert bpy.ops.voiceanim.download_model(force=True) == {'FINISHED'}
     assert (model / "README").read_text() == "test model v2\n"
-    assert mod(addon, "model_download").downloads.message.startswith("Speech model installed")
+    assert mod(addon, "voice.model_download").downloads.message.startswith("Speech model installed")
 
 
 def test_downloaded_default_model_is_found_for_vosk(blender, addon, server, models):
     bpy = blender
     prefs = prefs_of(bpy, addon)
-    dl = mod(addon, "model_download")
-    voice = mod(addon, "voice")
+    dl = mod(addon, "voice.model_download")
+    voice = mod(addon, "voice.listening")
     prefs.engine = 'VOSK'
     prefs.language = 'EN'
     assert any("No vosk model" in p for p in voice.dependency_check.check(prefs))
@@ -554,7 +537,7 @@ def test_downloaded_default_model_is_found_for_vosk(blender, addon, server, mode
 
 def test_download_in_a_worker_thread_with_the_timer(blender, addon, server, models):
     bpy = blender
-    dl = mod(addon, "model_download")
+    dl = mod(addon, "voice.model_download")
     body = make_model_zip(marker="w", extra={f"{MODEL}/am/blob.bin": os.urandom(300_000)})
     url = server.add(f"/{MODEL}.zip", body, delay=0.01)
     job = dl.downloads.start(url, sha(body), models)
@@ -577,7 +560,7 @@ def test_unregister_cancels_a_running_download(blender, addon, server, models):
     import addon_utils
 
     bpy = blender
-    dl = mod(addon, "model_download")
+    dl = mod(addon, "voice.model_download")
     body = make_model_zip(marker="slow", extra={f"{MODEL}/am/blob.bin": os.urandom(1_000_000)})
     url = server.add(f"/{MODEL}.zip", body, delay=0.05)
     job = dl.downloads.start(url, sha(body), models)
@@ -594,7 +577,7 @@ def test_unregister_cancels_a_running_download(blender, addon, server, models):
 
 def test_download_operator_rejects_a_second_concurrent_download(blender, addon, server, models):
     bpy = blender
-    dl = mod(addon, "model_download")
+    dl = mod(addon, "voice.model_download")
     body = make_model_zip(extra={f"{MODEL}/am/blob.bin": os.urandom(1_000_000)})
     url = server.add(f"/{MODEL}.zip", body, delay=0.05)
     dl.downloads.start(url, sha(body), models)
@@ -689,7 +672,7 @@ def test_exit_while_listening_stops_the_thread(addon, tmp_path):
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           env=dict(os.environ), cwd=str(ROOT), timeout=90)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    started = next(l for l in proc.stdout.splitlines() if l.startswith("STARTED"))
+    started = next(line for line in proc.stdout.splitlines() if line.startswith("STARTED"))
     assert started != "STARTED []"
     assert "ALIVE_AT_EXIT []" in proc.stdout, proc.stdout
 
@@ -719,7 +702,7 @@ class CheckedLayout:
         params = [p for p in func.parameters if not p.is_output]
 
         def call(*args, **kwargs):
-            bound = dict(zip([p.identifier for p in params], args))
+            bound = dict(zip([p.identifier for p in params], args, strict=False))
             bound.update(kwargs)
             by_name = {p.identifier: p for p in params}
             for key, value in bound.items():
@@ -782,8 +765,6 @@ def draw_panel(bpy, addon) -> list:
 
 def test_panel_draws_each_state(blender, addon, wav_dir, server, models):
     bpy = blender
-    scene = bpy.context.scene
-    settings = scene.voice_anim.voice
     prefs = prefs_of(bpy, addon)
     # idle, with a history and a problem
     bpy.ops.voiceanim.send_text_command(text="walk")
@@ -811,7 +792,7 @@ def test_panel_draws_each_state(blender, addon, wav_dir, server, models):
     prefs.language = 'EN'
     assert "No vosk model" in texts(draw_panel(bpy, addon)).replace("\n", " ")
     # a download running: progress and Cancel instead of Download
-    dl = mod(addon, "model_download")
+    dl = mod(addon, "voice.model_download")
     body = make_model_zip(extra={f"{MODEL}/am/blob.bin": os.urandom(1_000_000)})
     dl.downloads.start(server.add(f"/{MODEL}.zip", body, delay=0.05), sha(body), models)
     try:
@@ -855,7 +836,7 @@ def test_preferences_draw(blender, addon):
 
 
 def test_level_meter_is_a_db_scale(blender, addon):
-    meter = mod(addon, "voice").level_meter
+    meter = mod(addon, "voice.listening").level_meter
     assert meter(0.0) == 0.0 and meter(1e-6) == 0.0
     assert meter(1.0) == 1.0
     assert abs(meter(0.001) - 0.0) < 1e-9          # -60 dBFS

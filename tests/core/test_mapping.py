@@ -1,14 +1,14 @@
 """Mapping presets, automatic mapping by names and by topology, JSON, the crab refusal."""
 import glob
 
-import numpy as np
 import pytest
 
-from voice_anim.motion import bvh, mapping
+from devtools import paths
 from voice_anim.errors import MappingError
+from voice_anim.motion import bvh, mapping
 from voice_anim.motion.rig import JOINT_NAMES
 
-MOCAP = "/work/shared/mocap"
+MOCAP = str(paths.MOCAP)
 CMU_EXPECTED = {"Hip": "Hips", "Trunk_comp": "Spine", "Neck": "Neck1", "Head_comp": "Head",
                 "Left_Shoulder": "LeftArm", "Left_Forearm": "LeftForeArm", "Left_Hand": "LeftHand",
                 "Right_Shoulder": "RightArm", "Right_Forearm": "RightForeArm",

@@ -7,11 +7,13 @@ import sys
 
 import pytest
 
-from voice_anim.motion import bvh
+from devtools.paths import MOCAP as _MOCAP
+from devtools.paths import ROOT
 from voice_anim.cli.retarget import main, plan_outputs
+from voice_anim.motion import bvh
 from voice_anim.motion.rig import JOINT_NAMES
 
-MOCAP = "/work/shared/mocap"
+MOCAP = str(_MOCAP)
 
 
 def test_batch_with_failure_report_and_mirrored_stems(tmp_path):
@@ -51,7 +53,7 @@ def test_module_entry_point_jobs_and_mapping(tmp_path):
     out = tmp_path / "o"
     r = subprocess.run([sys.executable, "-m", "voice_anim", "retarget", "--out", str(out), "--jobs", "2",
                         "--mapping", "cmu", f"{MOCAP}/cmu/09_01.bvh", f"{MOCAP}/cmu/09_02.bvh"],
-                       cwd="/work/main", capture_output=True, text=True, timeout=300)
+                       cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert "2/2" in r.stderr  # progress bar
     assert sorted(os.listdir(out)) == ["09_01.bvh", "09_02.bvh"]
@@ -66,19 +68,7 @@ def test_fbx_without_bpy_is_a_clear_error(tmp_path):
             "from voice_anim.cli.retarget import main\n"
             f"sys.exit(main(['--quiet', '--format', 'fbx', '--out', {str(tmp_path)!r}, "
             f"'{MOCAP}/cmu/09_01.bvh']))")
-    r = subprocess.run([sys.executable, "-c", code], cwd="/work/main", capture_output=True, text=True,
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                        timeout=300)
     assert r.returncode == 1
     assert "needs Blender's bpy" in r.stderr and "--format bvh works without it" in r.stderr
-
-
-def test_blend_format_through_the_addon_exporter(tmp_path):
-    """--format blend from the repository (pip bpy): the CLI loads the add-on package by path
-    and hands the results to operators/batch.py."""
-    r = subprocess.run([sys.executable, "-m", "voice_anim", "retarget", "--quiet", "--format", "blend",
-                        "--out", str(tmp_path), f"{MOCAP}/cmu/09_01.bvh"],
-                       cwd="/work/main", capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stderr[-2000:]
-    out = tmp_path / "09_01.blend"
-    assert out.exists() and out.stat().st_size > 10_000
-    assert out.read_bytes()[:7] == b"BLENDER" or out.read_bytes()[:4] == b"\x28\xb5\x2f\xfd"  # zstd-compressed

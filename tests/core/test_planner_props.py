@@ -3,17 +3,13 @@ scipy.sparse.csgraph.dijkstra on the same graph (octile costs, no corner cutting
 per cell, height step / slope limits)."""
 from __future__ import annotations
 
-import sys
-
 import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-sys.path.insert(0, __file__.rsplit("/", 1)[0])
-from planner_reference import reference_distances  # noqa: E402
-
+from devtools.planner_reference import reference_distances
 from voice_anim.navigation.distance_field import DistanceField
-from voice_anim.navigation.grid import Grid  # noqa: E402
+from voice_anim.navigation.grid import Grid
 
 SETTINGS = settings(max_examples=60, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])

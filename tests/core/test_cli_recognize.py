@@ -4,13 +4,12 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
-import audio
+from devtools import audio
+from devtools.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 KEYS = {"file", "text", "command", "confidence", "seconds"}
 pytestmark = pytest.mark.skipif(not audio.have_espeak(), reason="espeak-ng is not installed")
 

@@ -4,15 +4,14 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+from devtools.paths import ROOT
 from voice_anim.errors import SpeechError
 from voice_anim.voice.grammar import GRAMMARS_DIR, available_languages, load_grammar, spoken_form
-
-ROOT = Path(__file__).resolve().parents[1]
 
 EN_REQUIRED = {
     "walk": {"action": "walk"},

@@ -1,5 +1,5 @@
 """Multi-character simulation: shared fields, no overlaps, obstacles mid-run, terrain, commands,
-and the defined behaviour for every bad input of issue 4."""
+and the defined behaviour for every bad input."""
 from __future__ import annotations
 
 import math
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from voice_anim.errors import PlannerError
-from voice_anim.navigation.simulation import ObstacleSpec, SimConfig, Simulation
 from voice_anim.navigation.grid import Grid
+from voice_anim.navigation.simulation import ObstacleSpec, SimConfig, Simulation
 
 DT = 1.0 / 24.0
 

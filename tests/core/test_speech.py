@@ -15,9 +15,9 @@ import wave
 import numpy as np
 import pytest
 
-import audio
-from voice_anim.voice import speech
+from devtools import audio
 from voice_anim.errors import DependencyMissing, SpeechError
+from voice_anim.voice import speech
 from voice_anim.voice.grammar import load_grammar
 
 pytestmark = pytest.mark.skipif(not audio.have_espeak(), reason="espeak-ng is not installed")
@@ -115,7 +115,7 @@ def test_second_opinions_rescue_commands_the_verification_misheard(en_grammar):
         r = speech.recognize_file(audio.synth(text, voice, wpm, snr_db=snr, seed=seed).path,
                                   recognizer=rec)
         ok.append(r.command == en_grammar.parse(text))
-    assert sum(ok) >= 2, list(zip(cases, ok))
+    assert sum(ok) >= 2, list(zip(cases, ok, strict=False))
     # the second opinions are decoded only when the first verification does not support
     r = speech.recognize_file(audio.synth("walk", "en-us", 165).path, recognizer=rec)
     assert r.command == {"action": "walk"}
@@ -488,7 +488,7 @@ def test_segmenter_finds_utterances():
     starts = [v / 100 for k, v in events if k == "start"]
     ends = [v / 100 for k, v in events if k == "end"]
     assert len(starts) == 2 and len(ends) == 2
-    for (s, e), a, b in zip(spans, starts, ends):
+    for (s, e), a, b in zip(spans, starts, ends, strict=False):
         assert a <= s + 0.05 and e <= b <= e + 0.4
 
 
@@ -522,6 +522,6 @@ def test_stream_decodes_at_the_pause_like_a_file(en_rec, monkeypatch):
     monkeypatch.undo()
     assert [r.command for r in results] == [en_rec.grammar.parse(t) for t in phrases]
     assert len(calls) == len(phrases)          # one decode each, all of them speculative
-    for t, r in zip(phrases, results):              # the same words as separate files
+    for t, r in zip(phrases, results, strict=True):              # the same words as separate files
         u = audio.synth(t, "en-us", 165)
         assert speech.recognize_file(u.path, recognizer=en_rec).command == r.command

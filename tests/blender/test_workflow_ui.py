@@ -1,4 +1,4 @@
-"""The sidebar as one workflow (issue 6), real bpy: Characters, Motion Library, Scene, Voice,
+"""The sidebar as one workflow, real bpy: Characters, Motion Library, Scene, Voice,
 Simulate; clip keywords; Clear Baked Keys; the per-character run report; tooltips everywhere."""
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from ui_check import draw
-from test_simulate import clear_objects, make_box, make_character, make_target
+from tests.support.scene import clear_objects, make_box, make_character, make_target
+from tests.support.ui_check import CheckingLayout, draw
 
 # what a UIList instance carries (UI_UL_list.bitflag_filter_item); none exists without a window
 UL_SELF = SimpleNamespace(bitflag_filter_item=1 << 30)
@@ -100,7 +100,6 @@ def test_characters_list_selects_and_shows_clip_and_speed(blender, addon):
     ranks = {scene.objects[i].name: order[i] for i in range(len(flags)) if flags[i]}
     assert sorted(ranks, key=ranks.get) == ["Hero 1", "Hero 2", "Hero 3"]
     chars[0].voice_anim.nav.clip, chars[0].voice_anim.nav.speed = "walk", 1.25
-    from ui_check import CheckingLayout
     log = []
     ul.draw_item(None, bpy.context, CheckingLayout(bpy, log), scene, chars[0], 'NONE',
                  nav, "character_index")
@@ -169,8 +168,8 @@ def test_clip_keywords_edit_and_drive_play_and_grammar(blender, addon, mocap, tm
     assert "cheer_up" in clips and "happy_dance" in clips and "walk" in clips
     assert "09_01" not in clips
 
-    simulate = _mod(addon, "operators.navigation.simulate")
-    assert simulate._find_clip_source("cheer_up") == numbered
+    clips_mod = _mod(addon, "operators.navigation.clips")
+    assert clips_mod._find_clip_source("cheer_up") == numbered
 
 
 def test_load_library_adds_every_builtin_clip_with_its_keyword(blender, addon):
@@ -269,7 +268,8 @@ def test_report_core_box_distance_and_arrivals():
 
     frames = np.arange(1, 11)
     a = CharacterTrack("a", frames, np.column_stack([np.arange(10.0), np.zeros(10), np.zeros(10)]),
-                       ["walking"] * 5 + ["arrived at target"] * 5, [(1, {"action": "walk"})])
+                       ["walking"] * 5 + ["arrived at target"] * 5, [(1, {"action": "walk"})],
+                       states=["walking"] * 5 + ["arrived"] * 5)
     b = CharacterTrack("b", frames, np.tile([[0.0, 3.0, 0.0]], (10, 1)), ["idle"] * 10)
     late = ObstacleSpan("late", (9.0, 1.0), (1.0, 1.0), 0.0, first_frame=8)
     gone = ObstacleSpan("gone", (0.0, 1.0), (0.2, 0.2), 0.0, last_frame=0)

@@ -16,10 +16,9 @@ import shutil
 import numpy as np
 import pytest
 
+from tests.support.ui_check import CheckingLayout
 from voice_anim.motion import bvh, retarget
 from voice_anim.motion.rig import RIG
-
-from ui_check import CheckingLayout
 
 C = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # Y-up -> Z-up
 RUN = "cmu/09_03.bvh"  # 129 frames, 120 fps
@@ -468,7 +467,7 @@ def test_operator_option_drawing_uses_real_properties(blender):
         for mode in ('AUTO', 'PRESET', 'JSON', 'TABLE'):
             log = []
             fake_self = SimpleNamespace(bl_rna=op.get_rna_type(), mapping_mode=mode)
-            fake_self.draw_defaults = lambda layout, s=fake_self: cls.draw_defaults(s, layout)
+            fake_self.draw_defaults = lambda layout, s=fake_self, c=cls: c.draw_defaults(s, layout)
             cls.draw_options(fake_self, CheckingLayout(bpy, log))
             drawn = {name for kind, name in log if kind == "prop"}
             assert {"mapping_mode", "units", "up", "rest", "timing", "ik_legs", "foot_lock"} <= drawn
@@ -477,12 +476,15 @@ def test_operator_option_drawing_uses_real_properties(blender):
 
 def test_speed_bench_quick_smoke_run(mocap):
     """The speed benchmark runs end to end (--quick); timings are printed, never asserted."""
+    import os
     import subprocess
     import sys
-    from pathlib import Path
-    bench = Path(__file__).resolve().parent.parent / "bench" / "bench_retarget_speed.py"
+
+    from devtools.paths import ROOT
+    bench = ROOT / "bench" / "bench_retarget_speed.py"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}  # as ./run bench: the package and devtools import
     r = subprocess.run([sys.executable, str(bench), "--quick"], capture_output=True, text=True,
-                       timeout=300)
+                       cwd=ROOT, env=env, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     for row in ("(a) Blender", "(b1) ours", "(b2) ours", "(c0)", "(c1) bulk", "goal bulk keys"):
         assert row in r.stdout, row

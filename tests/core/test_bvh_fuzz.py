@@ -1,15 +1,17 @@
 """Fuzz the BVH reader: garbage never hangs or crashes it, it raises BVHError or parses."""
-import numpy as np
-from hypothesis import HealthCheck, given, settings, strategies as st
-
 import os
 
-from voice_anim.motion import bvh
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from devtools.paths import MOCAP
 from voice_anim.errors import BVHError
+from voice_anim.motion import bvh
 
 # VOICE_ANIM_FUZZ_EXAMPLES=5000 for a long run; the default keeps the test file fast
 N = int(os.environ.get("VOICE_ANIM_FUZZ_EXAMPLES", "150"))
-SEED = open("/work/shared/mocap/cmu/09_01.bvh", encoding="utf-8").read()[:6000]
+SEED = (MOCAP / "cmu" / "09_01.bvh").read_text(encoding="utf-8")[:6000]
 TOKENS = ["HIERARCHY", "ROOT", "JOINT", "End", "Site", "{", "}", "OFFSET", "CHANNELS", "6", "3",
           "0", "-1.5", ".25", "nan", "inf", "1e999", "Xrotation", "Yposition", "MOTION", "Frames:",
           "Frame", "Time:", "\n", "\r\n", "\t", " ", "99999999999", "-3", "Zrotation"]

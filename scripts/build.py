@@ -6,9 +6,11 @@ they are there), then writes ``dist/voice_anim-<version>-<platform>.zip``, one p
 the manifest (``--split-platforms``: each zip keeps only the wheels for its platform), and
 validates every zip.
 
-It uses ``blender --command extension build`` when a ``blender`` binary is on PATH, and
-otherwise the same tool as shipped inside the bpy wheel
-(``bpy/<version>/scripts/addons_core/bl_pkg/cli/blender_ext.py``).
+It always uses the extension tool shipped inside the pinned bpy wheel
+(``bpy/<version>/scripts/addons_core/bl_pkg/cli/blender_ext.py``), so a ``blender`` binary on
+PATH (of whatever version, with whatever colour-management setup) neither breaks nor changes
+the build; ``VOICE_ANIM_BLENDER=/path/to/blender`` picks that binary's
+``--command extension`` instead, on purpose.
 
 Zips of other versions already in the output folder are left alone and never returned; the
 zips of this version are deleted before the build, so a failed build cannot leave a stale one.
@@ -16,7 +18,8 @@ zips of this version are deleted before the build, so a failed build cannot leav
 from __future__ import annotations
 
 import argparse
-import shutil
+import importlib.util
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -47,16 +50,14 @@ def zip_name(manifest: dict, platform: str) -> str:
 
 
 def blender_ext_tool() -> list[str]:
-    """The command prefix that runs Blender's extension CLI."""
-    blender = shutil.which("blender")
+    """The command prefix that runs Blender's extension CLI (see the module doc)."""
+    blender = os.environ.get("VOICE_ANIM_BLENDER")
     if blender:
         return [blender, "--factory-startup", "--command", "extension"]
-    import importlib.util
-
     spec = importlib.util.find_spec("bpy")
     if spec is None or not spec.submodule_search_locations:
-        raise SystemExit("build: neither a 'blender' binary on PATH nor the bpy module is available; "
-                         "run ./run build, which installs bpy into .venv")
+        raise SystemExit("build: the bpy module is not available (and VOICE_ANIM_BLENDER is not "
+                         "set); run ./run build, which installs bpy into .venv")
     bpy_dir = Path(list(spec.submodule_search_locations)[0])
     tools = sorted(bpy_dir.glob("*/scripts/addons_core/bl_pkg/cli/blender_ext.py"))
     if not tools:

@@ -1,6 +1,6 @@
-"""Build the built-in motion library: voice_anim/library/*.bvh + index.json (CMU clips only).
+"""Build the built-in motion library: voice_anim/motion/library/*.bvh + index.json (CMU only).
 
-    .venv/bin/python scripts/build_library.py [--mocap /work/shared/mocap/cmu]
+    ./run python scripts/build_library.py [--mocap ../shared/mocap/cmu]
 
 Data: CMU Graphics Lab Motion Capture Database, mocap.cs.cmu.edu (cgspeed BVH conversion).
 Each clip is retargeted onto the 16-joint rig, resampled to 30 fps, trimmed to a window chosen
@@ -17,11 +17,11 @@ import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
-
-from voice_anim.motion import bvh, contacts, rotations as rot  # noqa: E402
-from voice_anim.motion.retarget import RetargetOptions, result_to_motion, retarget  # noqa: E402
-from voice_anim.motion.rig import RIG  # noqa: E402
+from devtools.paths import MOCAP
+from voice_anim.motion import bvh, contacts
+from voice_anim.motion import rotations as rot
+from voice_anim.motion.retarget import RetargetOptions, result_to_motion, retarget
+from voice_anim.motion.rig import RIG
 
 OUT = os.path.join(os.path.dirname(__file__), "..", "voice_anim", "motion", "library")
 FPS = 30.0
@@ -31,12 +31,15 @@ CREDIT = "CMU Graphics Lab Motion Capture Database, mocap.cs.cmu.edu"
 CLIPS = [
     ("walk", "07_01", "loop", 2.2, True, "CMU 07_01 walk"),
     ("run", "09_01", "loop", 1.4, True, "CMU 09_01 run"),
-    ("idle", "IDLE", "still", 2.0, True, "CMU has no idle trial here: the most stationary 2 s window among trials {IDLE_CANDIDATES}"),
+    ("idle", "IDLE", "still", 2.0, True,
+     "CMU has no idle trial here: the most stationary 2 s window among trials {IDLE_CANDIDATES}"),
     ("turn_left", "09_12", "turn_left", 2.0, False, "CMU 09_12 navigate: window with the largest left heading change"),
-    ("turn_right", "09_12", "turn_right", 2.0, False, "CMU 09_12 navigate: window with the largest right heading change"),
+    ("turn_right", "09_12", "turn_right", 2.0, False,
+     "CMU 09_12 navigate: window with the largest right heading change"),
     ("jump", "02_04", "active", 2.5, False, "CMU 02_04 jump, balance"),
     ("dance", "05_02", "active", 4.0, False, "CMU 05_02 dance - expressive arms, pirouette"),
-    ("wave", "02_06", "hand_high", 3.0, False, "CMU has no wave trial here: 02_06 'lift arm' window with the hand highest"),
+    ("wave", "02_06", "hand_high", 3.0, False,
+     "CMU has no wave trial here: 02_06 'lift arm' window with the hand highest"),
     ("punch", "02_05", "active", 2.5, False, "CMU 02_05 punch/strike"),
     ("kick", "05_05", "foot_high", 2.5, False, "CMU has no kick trial here: 05_05 dance 'raised leg above hip height'"),
     ("bend", "02_06", "active", 3.0, False, "CMU 02_06 bend over, scoop up, rise"),
@@ -57,7 +60,6 @@ def choose_window(res, rule: str, n: int) -> tuple[int, int]:
     starts = np.arange(1, F - n)  # frame 0 of cgspeed is the T-pose
     if len(starts) == 0:
         return min(1, F - 1), F
-    root = res.root_translation
     if rule == "loop":
         pose = res.local_quaternions.reshape(F, -1)
         best, arg = None, (starts[0], starts[0] + n)
@@ -137,13 +139,13 @@ def _old_stride(res, s, e) -> float | None:
         return None
     pos = res.world_positions[s:e, RIG.index("Left_Foot")][:, [0, 2]]
     starts = [a for a, _ in runs]
-    d = [np.linalg.norm(pos[b] - pos[a]) for a, b in zip(starts[:-1], starts[1:])]
+    d = [np.linalg.norm(pos[b] - pos[a]) for a, b in zip(starts[:-1], starts[1:], strict=True)]
     return float(np.mean(d))
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--mocap", default="/work/shared/mocap/cmu")
+    ap.add_argument("--mocap", default=str(MOCAP / "cmu"))
     args = ap.parse_args(argv)
     os.makedirs(OUT, exist_ok=True)
     index = {"credit": CREDIT, "fps": FPS, "rig": "voice_anim 16-joint rig (Y-up, metres)", "clips": []}
@@ -171,8 +173,6 @@ def main(argv=None) -> int:
         mo.channel_data[:, 2] -= start[2]
         fname = f"{key}.bvh"
         bvh.write_bvh(os.path.join(OUT, fname), mo, decimals=4)
-        dur = (e - s) / FPS
-        xz = res.root_translation[s:e][:, [0, 2]]
         speed = root_speed(res, s, e)
         locomotion = key in ("walk", "run", "turn_left", "turn_right")
         st = stride(res, s, e) if locomotion else None

@@ -11,11 +11,9 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+from voice_anim.navigation import DistanceField, Grid
 
-from voice_anim.navigation.distance_field import DistanceField
-from voice_anim.navigation.grid import Grid  # noqa: E402
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def _panel(field: DistanceField, grid: Grid, path, title: str, changed=None, scale=5) -> Image.Image:

@@ -290,50 +290,8 @@ def resolve(pins: list[Pin], dest_dir: Path | None = None, log=print) -> list[Lo
     found: dict[str, Path] = {}
     with tempfile.TemporaryDirectory(prefix="voice_anim_wheels_") as tmp:
         tmp_path = Path(tmp)
-        pure_ok: dict[tuple[str, str], bool] = {}
-        sdist_only: set[str] = set()
-        for pin in pins:
-            for python in PYTHONS:
-                if not any(pin.applies(t, python) for t in TARGETS):
-                    continue
-                if pin.name in PREFER_PLATFORM_WHEEL:
-                    continue
-                dest = tmp_path / f"pure-{python}-{pin.name}"
-                r = _pip_download_pure([pin.spec], python, dest)
-                if r.returncode:
-                    continue
-                (path,) = list(dest.iterdir())
-                pure_ok[pin.name, python] = True
-                sha = sha256_of(path)
-                if path.name in locked:
-                    if locked[path.name].sha256 != sha:
-                        raise WheelsError(f"two different files named {path.name}")
-                    continue
-                locked[path.name] = Locked(path.name, sha, f"pure:{python}")
-                found[path.name] = path
-                log(f"  pure    {path.name}")
-        for target in TARGETS:
-            for python in PYTHONS:
-                specs = [p.spec for p in pins
-                         if p.applies(target, python) and not pure_ok.get((p.name, python))]
-                if not specs:
-                    continue
-                dest = tmp_path / f"{target.platform}-{python}"
-                for spec in specs:
-                    r = _pip_download_binary([spec], target, python, dest)
-                    if r.returncode:
-                        if "No matching distribution" in r.stderr and spec.split("==")[0] \
-                                not in PREFER_PLATFORM_WHEEL:
-                            sdist_only.add(spec)
-                            continue
-                        raise WheelsError(f"no {target.platform} / Python {python} wheel for "
-                                          f"{spec}:\n{r.stderr[-1500:]}")
-                for path in sorted(dest.iterdir()):
-                    if path.name not in locked:
-                        via = f"binary:{target.platform}/{python}"
-                        locked[path.name] = Locked(path.name, sha256_of(path), via)
-                        found[path.name] = path
-                        log(f"  binary  {path.name}")
+        pure_ok = _resolve_pure(pins, tmp_path, locked, found, log)
+        sdist_only = _resolve_binary(pins, tmp_path, pure_ok, locked, found, log)
         for spec in sorted(sdist_only):
             wheel, sdist = _build_from_sdist(spec, tmp_path / "sdist")
             locked[wheel.name] = Locked(wheel.name, sha256_of(sdist), "sdist", sdist.name)
@@ -347,6 +305,60 @@ def resolve(pins: list[Pin], dest_dir: Path | None = None, log=print) -> list[Lo
                 _place(path, target, move=True)  # replaces an old file of that name
                 _to_cache(target, CACHE_DIR, name)
     return sorted(locked.values(), key=lambda e: e.file)
+
+
+def _resolve_pure(pins, tmp_path: Path, locked: dict, found: dict, log) -> dict:
+    """Pure-Python wheels, per Python; returns {(pin name, python): True} for those found."""
+    pure_ok: dict[tuple[str, str], bool] = {}
+    for pin in pins:
+        for python in PYTHONS:
+            if not any(pin.applies(t, python) for t in TARGETS):
+                continue
+            if pin.name in PREFER_PLATFORM_WHEEL:
+                continue
+            dest = tmp_path / f"pure-{python}-{pin.name}"
+            r = _pip_download_pure([pin.spec], python, dest)
+            if r.returncode:
+                continue
+            (path,) = list(dest.iterdir())
+            pure_ok[pin.name, python] = True
+            sha = sha256_of(path)
+            if path.name in locked:
+                if locked[path.name].sha256 != sha:
+                    raise WheelsError(f"two different files named {path.name}")
+                continue
+            locked[path.name] = Locked(path.name, sha, f"pure:{python}")
+            found[path.name] = path
+            log(f"  pure    {path.name}")
+    return pure_ok
+
+
+def _resolve_binary(pins, tmp_path: Path, pure_ok: dict, locked: dict, found: dict, log) -> set:
+    """Platform wheels for every (platform, Python); returns the specs that only have sdists."""
+    sdist_only: set[str] = set()
+    for target in TARGETS:
+        for python in PYTHONS:
+            specs = [p.spec for p in pins
+                     if p.applies(target, python) and not pure_ok.get((p.name, python))]
+            if not specs:
+                continue
+            dest = tmp_path / f"{target.platform}-{python}"
+            for spec in specs:
+                r = _pip_download_binary([spec], target, python, dest)
+                if r.returncode:
+                    if "No matching distribution" in r.stderr and spec.split("==")[0] \
+                            not in PREFER_PLATFORM_WHEEL:
+                        sdist_only.add(spec)
+                        continue
+                    raise WheelsError(f"no {target.platform} / Python {python} wheel for "
+                                      f"{spec}:\n{r.stderr[-1500:]}")
+            for path in sorted(dest.iterdir()):
+                if path.name not in locked:
+                    via = f"binary:{target.platform}/{python}"
+                    locked[path.name] = Locked(path.name, sha256_of(path), via)
+                    found[path.name] = path
+                    log(f"  binary  {path.name}")
+    return sdist_only
 
 
 def check_coverage(pins: list[Pin], locked: list[Locked]) -> None:

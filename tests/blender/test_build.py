@@ -14,9 +14,9 @@ import sys
 import zipfile
 from pathlib import Path
 
-import build  # scripts/build.py (tests/conftest.py puts scripts/ on sys.path)
 import pytest
 
+import build  # scripts/build.py (tests/conftest.py puts scripts/ on sys.path)
 import wheels  # scripts/wheels.py
 from devtools.paths import ROOT
 

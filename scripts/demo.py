@@ -40,9 +40,18 @@ def log(msg: str) -> None:
     print(f"[demo] {msg}", flush=True)
 
 
+# out/ is shared with other tools: ./run test-blender keeps its screenshots in out/blender-window/.
+# A demo run replaces its own files and carries these over.
+OTHER_TOOLS_OUTPUTS = ("blender-window",)
+
+
 def _replace_dir(new: Path, old: Path) -> None:
-    """Move ``new`` to ``old``'s place; the previous ``old`` goes only once ``new`` is there."""
+    """Move ``new`` to ``old``'s place; the previous ``old`` goes only once ``new`` is there
+    (what other tools keep in it, :data:`OTHER_TOOLS_OUTPUTS`, moves into ``new`` first)."""
     if old.exists():
+        for name in OTHER_TOOLS_OUTPUTS:
+            if (old / name).exists() and not (new / name).exists():
+                (old / name).rename(new / name)
         parked = old.with_name(f".{old.name}.old-{os.getpid()}")
         old.rename(parked)
         new.rename(old)

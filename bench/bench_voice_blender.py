@@ -4,8 +4,9 @@ Run:  ./run python bench/bench_voice_blender.py           (3 voices x 8 commands
       ./run python bench/bench_voice_blender.py --quick   (1 voice x 4 commands)
 
 What runs is what a user runs: the extension is built and installed into a temporary Blender
-profile (the bpy module), Start Listening reads a WAV file in real time (paced like a
-microphone) on the listener thread, and the main-thread timer function ``drain_timer`` is
+profile (the bpy module), Start Listening starts the recognizer child process
+(``python -m voice_anim listen``), which reads a WAV file in real time (paced like a
+microphone) on its listener thread, and the main-thread timer function ``drain_timer`` is
 called every ``DRAIN_INTERVAL`` (50 ms), as ``bpy.app.timers`` would in Blender (the bpy
 module has no event loop, so the bench plays the timer). One listening session per voice, with
 every command said once, 1.5 s apart, so the first utterance of a session counts too.
@@ -16,8 +17,11 @@ Columns:
 * latency: from the end of the speech (known from synthesis) to the command in the scene
   queue, median and p95;
 * baseline latency, measured in the same run: the same end of speech to the moment the listener
-  thread put the Recognition on its queue (the core alone, no Blender). The difference is what
-  the timer path adds (on average half a timer interval);
+  thread in the child put the Recognition on its queue (the core alone, no Blender). The
+  difference is what the pipe, the reader thread and the timer path add (on average half a
+  timer interval);
+* in-process latency, measured in the same run on the same WAV: the core's Listener run in this
+  process (as before the recognizer moved into a child), end of speech to its queue;
 * drain: main-thread time per timer call, median and max (what the UI pays).
 """
 from __future__ import annotations
@@ -113,6 +117,24 @@ def run_session(bpy, voice_mod, wav: str, ends: list[float], commands, drain_int
     return score(arrivals, core_times, speech_ends, commands) + (drain_ms,)
 
 
+def in_process_session(wav: str, ends: list[float], commands) -> list[float]:
+    """The same WAV through the core's Listener in this process: end of speech -> its queue."""
+    from voice_anim.voice import speech
+
+    source = speech.WavFileSource(wav, realtime=True)
+    listener = speech.Listener(speech.make_recognizer("pocketsphinx", "en"), source)
+    listener.start()
+    listener.join(ends[-1] + 30)
+    listener.stop()
+    times = []
+    while not listener.results.empty():
+        rec = listener.results.get()
+        if rec.command is not None:
+            times.append((rec.wall_time, rec.command))
+    speech_ends = [source.start_wall + e for e in ends]
+    return score([], times, speech_ends, commands)[3]
+
+
 def score(arrivals, core_times, speech_ends, commands):
     """Match each queued command to the utterance whose speech ended last before it."""
     def owner(t):
@@ -160,37 +182,43 @@ def main(argv=None) -> int:
     prefs.engine, prefs.language, prefs.mode = 'POCKETSPHINX', 'EN', 'CONTINUOUS'
     voices = VOICES[:1] if args.quick else VOICES
     commands = COMMANDS[:4] if args.quick else COMMANDS
-    rows, all_lat, all_base, all_drain = [], [], [], []
+    rows, all_lat, all_base, all_drain, all_inproc = [], [], [], [], []
     total_right = total_wrong = total_said = 0
     for voice, speed in voices:
         wav, ends = session_wav(voice, speed, commands)
         print(f"{voice} {speed} wpm:")
         right, wrong, lat, base, drain = run_session(bpy, voice_mod, wav, ends, commands,
                                                      voice_mod.DRAIN_INTERVAL)
-        rows.append((f"{voice} {speed} wpm", right, len(commands), wrong, lat, base, drain))
+        inproc = in_process_session(wav, ends, commands)
+        all_inproc += inproc
+        rows.append((f"{voice} {speed} wpm", right, len(commands), wrong, lat, base, drain, inproc))
         total_right += right
         total_wrong += wrong
         total_said += len(commands)
         all_lat += lat
         all_base += base
         all_drain += drain
-    rows.append(("all", total_right, total_said, total_wrong, all_lat, all_base, all_drain))
+    rows.append(("all", total_right, total_said, total_wrong, all_lat, all_base, all_drain,
+                 all_inproc))
     print()
-    print("Blender voice path: WAV in real time -> listener thread (pocketsphinx) -> drain_timer "
+    print("Blender voice path: WAV in real time -> recognizer child (pocketsphinx) -> pipe -> drain_timer "
           f"every {voice_mod.DRAIN_INTERVAL * 1000:.0f} ms -> scene command queue")
     header = (f"{'session':<18} {'accuracy':>10} {'wrong':>6} {'latency med/p95 ms':>20} "
-              f"{'baseline (listener queue) med/p95 ms':>38} {'drain med/max ms':>18}")
+              f"{'baseline (listener queue) med/p95 ms':>38} {'drain med/max ms':>18} "
+              f"{'in-process med/p95 ms':>22}")
     print(header)
     print("-" * len(header))
-    for name, right, said, wrong, lat, base, drain in rows:
+    for name, right, said, wrong, lat, base, drain, inproc in rows:
         print(f"{name:<18} {right:>4}/{said:<3} {100 * right / said:>3.0f}% {wrong:>5} "
               f"{pct(lat, 50):>9.0f} / {pct(lat, 95):<8.0f} "
               f"{pct(base, 50):>19.0f} / {pct(base, 95):<16.0f} "
-              f"{statistics.median(drain) if drain else float('nan'):>7.2f} / {max(drain or [0]):<8.2f}")
+              f"{statistics.median(drain) if drain else float('nan'):>7.2f} / {max(drain or [0]):<8.2f} "
+              f"{pct(inproc, 50):>10.0f} / {pct(inproc, 95):<8.0f}")
     print()
     print("goal: <= 300 ms from the end of speech to the command in the queue "
           f"(measured p95 {pct(all_lat, 95):.0f} ms; timer path adds "
-          f"{pct(all_lat, 50) - pct(all_base, 50):.0f} ms at the median)")
+          f"{pct(all_lat, 50) - pct(all_base, 50):.0f} ms at the median; the child path adds "
+          f"{pct(all_lat, 50) - pct(all_inproc, 50):.0f} ms over the in-process core's median)")
     return 0
 
 

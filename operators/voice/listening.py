@@ -1,15 +1,18 @@
 """Voice and typed commands on the Blender side: Start/Stop Listening, Send, Talk.
 
-Threads and Blender meet in one place. ``voice_anim.voice.speech.Listener`` runs the audio source and
-the recognizer on its own thread and only puts ``Recognition`` objects on a ``queue.Queue``;
-:func:`drain_timer`, a ``bpy.app.timers`` function on the main thread, empties that queue,
-pushes commands into the scene's command queue (``command_queue.push_command``), updates the
-sidebar state (``Scene.voice_anim.voice``) and tags the UI for redraw. No bpy call is ever made
-from the listener thread (the Blender API is not thread-safe).
+Processes, threads and Blender meet in one place. The recognizer runs in a child process
+(``python -m voice_anim listen``: the audio device, the native speech libraries and the
+decoder stay out of Blender's process); ``voice_anim.voice.child.ChildListener`` starts it,
+restarts it with a backoff when it dies, and its reader thread only puts ``Recognition``
+objects on a ``queue.Queue``. :func:`drain_timer`, a ``bpy.app.timers`` function on the main
+thread, empties that queue, pushes commands into the scene's command queue
+(``command_queue.push_command``), updates the sidebar state (``Scene.voice_anim.voice``), sends
+new object and clip names to the child, and tags the UI for redraw. No bpy call is ever made
+from another thread (the Blender API is not thread-safe).
 
 All of it hangs on one object, :data:`controller`, which holds at most one listening session. It
 is stopped on unregister, before a file loads (``load_pre``) and at interpreter exit
-(``atexit``), so no thread outlives the add-on or the file it was started for.
+(``atexit``), so no child process or thread outlives the add-on or the file it was started for.
 
 ``bpy.app.timers`` only fire inside Blender's event loop; in background mode (the bpy module,
 ``blender -b``) callers run :func:`drain_timer` (or ``controller.drain()``) themselves.
@@ -23,6 +26,7 @@ import math
 import os
 import queue
 import threading
+import time
 
 import bpy
 from bpy.app.handlers import persistent
@@ -32,6 +36,7 @@ from bpy.types import Operator
 from ...voice_anim.errors import DependencyMissing, SpeechError, VoiceAnimError
 from ...voice_anim.motion import library
 from ...voice_anim.voice import speech
+from ...voice_anim.voice.child import ChildListener, child_args
 from ...voice_anim.voice.grammar import load_grammar, spoken_form
 from ..command_queue import push_command
 from ..navigation.clips import clip_keyword
@@ -43,7 +48,9 @@ from .props import add_history
 
 DRAIN_INTERVAL = 0.02  # seconds between timer runs while listening (a drain costs ~0.2 ms)
 LEVEL_REDRAW_STEP = 0.01  # show (and redraw) input level changes at least this big
-STOP_TIMEOUT = 3.0     # seconds to wait for the listener thread to end
+STOP_TIMEOUT = 3.0     # seconds to wait for the recognizer child and its threads to end
+READY_TIMEOUT = 120.0  # seconds a waited-for start gives the child to load its model
+VOCAB_INTERVAL = 1.0   # seconds between checks for new object / clip names while listening
 
 EXAMPLE_COMMANDS = ("walk", "run", "stop", "turn left", "turn around", "go to the target",
                     "follow character one", "select character two", "select all",
@@ -106,21 +113,23 @@ def engine_settings(prefs) -> dict:
 
 
 class ListenSession:
-    """One listener, the scene it feeds, and what the timer needs to know.
+    """One recognizer child process, the scene it feeds, and what the timer needs to know.
 
-    A session may start *loading*: the recognizer (a vosk model takes seconds to load) and the
-    audio source are built on a starter thread, and the timer picks the listener up when it is
-    ready, so Start Listening never freezes the UI. In background mode it is built in place.
+    The recognizer, the audio device and the decoder run in a child process
+    (``python -m voice_anim listen``, driven by ``voice_anim.voice.child.ChildListener``), so
+    native speech libraries never load into Blender. Starting it only spawns the process; the
+    session is *loading* until the child says it is ready (a vosk model takes seconds to load),
+    and the timer picks it up then, so Start Listening never freezes the UI. In background mode
+    :meth:`VoiceController.start` waits for it instead. A child that dies is restarted with a
+    backoff by the ChildListener; its status shows in the sidebar.
     """
 
     def __init__(self, scene_name: str, mode: str):
         self.scene_name = scene_name
         self.mode = mode  # 'continuous' or 'push_to_talk'
-        self.recognizer = None
-        self.listener = None
-        self.starter: threading.Thread | None = None
-        self.start_error: Exception | None = None
-        self.cancelled = threading.Event()  # stop() came while still loading
+        self.listener: ChildListener | None = None
+        self.vocabulary: tuple[list[str], list[str]] = ([], [])  # names, clips the child has
+        self.vocabulary_due = 0.0  # time.monotonic() of the next runtime-vocabulary check
         self.talking = False  # push-to-talk state, applied once a loading listener is ready
         self.ready_shown = False  # the sidebar was told the listener is running
         self.commands_pushed = 0
@@ -129,35 +138,27 @@ class ListenSession:
         self.history_changed = False  # a rejected utterance was added to the history
 
     @property
+    def start_error(self) -> Exception | None:
+        """The setting that keeps the child from ever listening (engine, model, WAV file...)."""
+        return self.listener.fatal if self.listener is not None else None
+
+    @property
     def loading(self) -> bool:
-        return self.listener is None and self.start_error is None
+        """The child is starting (or restarting before its first ready)."""
+        listener = self.listener
+        return listener is not None and not listener.ready.is_set() and listener.fatal is None \
+            and listener.listening
 
     def build(self, spec: dict) -> None:
-        """Make recognizer + source + listener and start it (any thread; no bpy here)."""
-        try:
-            grammar = load_grammar(spec["options"]["lang"])
-            recognizer = speech.make_recognizer(grammar=grammar, **spec["options"])
-            recognizer.set_names(spec["names"], spec["clips"])
-            if spec["wav"] is not None:
-                source = speech.WavFileSource(spec["wav"], realtime=spec["realtime"])
-            else:
-                source = speech.MicrophoneSource(device=spec["device"])
-            listener = speech.Listener(recognizer, source, mode=self.mode)
-            listener.start()
-        except Exception as err:  # handed to the main thread (operator report or sidebar)
-            self.start_error = err
-            return
-        if self.cancelled.is_set():  # stopped while loading: never leave it running
-            listener.stop()
-            listener.join(STOP_TIMEOUT)
-        self.recognizer = recognizer
-        self.listener = listener
+        """Start the recognizer child for ``spec`` (no bpy here; returns at once)."""
+        args = child_args(spec["options"], spec["names"], spec["clips"], wav=spec["wav"],
+                          realtime=spec["realtime"], device=spec["device"], mode=self.mode)
+        self.vocabulary = (list(spec["names"]), list(spec["clips"]))
+        self.listener = ChildListener(args, mode=self.mode)
+        self.listener.start()
 
     def shut(self) -> None:
-        """Stop the listener and wait for its threads (a model still loading is waited for)."""
-        self.cancelled.set()
-        if self.starter is not None:
-            self.starter.join(STOP_TIMEOUT + 30)  # a model load cannot be interrupted
+        """Stop the child (stdin closed, then SIGTERM, then SIGKILL) and wait for its threads."""
         if self.listener is not None:
             self.listener.stop()
             self.listener.join(STOP_TIMEOUT)
@@ -180,8 +181,8 @@ class VoiceController:
 
         Settings are read and checked here, on the main thread (missing model, WAV file or
         input device, or engine: ``DependencyMissing`` / ``SpeechError`` with a message for the
-        user). The recognizer is then built in place when ``wait`` (default: in background
-        mode), else on a starter thread; errors found there show in the sidebar status.
+        user). The recognizer child is then started, and waited for when ``wait`` (default: in
+        background mode; its errors are raised), else its errors show in the sidebar status.
         """
         self.stop()
         options = engine_settings(prefs)
@@ -209,16 +210,13 @@ class VoiceController:
             spec["device"] = int(device) if device is not None and device.isdigit() else device
         mode = 'push_to_talk' if prefs.mode == 'PUSH_TO_TALK' else 'continuous'
         session = ListenSession(scene.name, mode)
-        if wait is None:
-            wait = bpy.app.background
-        if wait:
-            session.build(spec)
-            if session.start_error is not None:
-                raise session.start_error
-        else:
-            session.starter = threading.Thread(target=session.build, args=(spec,), daemon=True,
-                                               name="voice_anim-listener-start")
-            session.starter.start()
+        session.build(spec)
+        if bpy.app.background if wait is None else wait:
+            try:
+                session.listener.wait_ready(READY_TIMEOUT)
+            except VoiceAnimError:
+                session.shut()
+                raise
         with self._lock:
             self.session = session
         if not bpy.app.timers.is_registered(drain_timer):
@@ -277,15 +275,19 @@ class VoiceController:
             self.stop(scene)
             _tag_redraw()
             return 0
-        if session.loading:
-            return 0
         listener = session.listener
+        if session.loading:  # show a failing start ("recognizer stopped: ...; restarting")
+            if listener.error != session.problem:
+                session.problem = settings.status = listener.error
+                _tag_redraw()
+            return 0
         if not session.ready_shown:  # first run since the starter thread finished
             session.ready_shown = True
             settings.status = ""
             if session.talking:
                 listener.set_talking(True)
             _tag_redraw()
+        self._update_vocabulary(scene, session)
         # read before draining: a listener that has ended has queued all it will ever queue
         ended = not getattr(listener, "listening", True)
         pushed = 0
@@ -314,6 +316,18 @@ class VoiceController:
             session.history_changed = False
             _tag_redraw()  # only the sidebar regions, and only when something shows a change
         return pushed
+
+    @staticmethod
+    def _update_vocabulary(scene, session) -> None:
+        """Every VOCAB_INTERVAL s: send renamed / new objects and clips to the child."""
+        now = time.monotonic()
+        if now < session.vocabulary_due:
+            return
+        session.vocabulary_due = now + VOCAB_INTERVAL
+        vocabulary = runtime_vocabulary(scene)
+        if vocabulary != session.vocabulary:
+            session.vocabulary = vocabulary
+            session.listener.set_names(*vocabulary)
 
     def _take(self, scene, settings, session, result) -> int:
         text = (result.text or "").strip()
@@ -381,7 +395,7 @@ class VOICEANIM_OT_start_listening(Operator):
         except (VoiceAnimError, OSError) as err:
             controller.stop(context.scene)
             return _report_error(self, context, err)
-        missing = list(getattr(session.recognizer, "missing_words", None) or [])
+        missing = list(getattr(session.listener, "missing_words", None) or [])
         if missing:
             self.report({'WARNING'}, "Not in the model's vocabulary (ignored): " + ", ".join(missing))
         source = "WAV file" if settings.source == 'WAV_FILE' else "microphone"

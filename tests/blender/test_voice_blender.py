@@ -268,7 +268,7 @@ def test_start_in_the_background_does_not_block_and_delivers(blender, addon, wav
     before = set(threading.enumerate())
     session = voice.controller.start(scene, prefs, settings, wait=False)
     try:
-        assert session.starter is not None and settings.listening
+        assert session.listener is not None and settings.listening  # the child was started
         assert drain_until(voice, lambda: not voice.controller.listening, timeout=90)
         assert session.listener is not None and session.start_error is None
         assert queue_items(scene) and all(q == ({"action": "walk"}, "voice")

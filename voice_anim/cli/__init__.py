@@ -15,6 +15,7 @@ COMMANDS = {
     "retarget": ("retarget", "retarget BVH files onto the Voice Anim rig"),
     "recognize": ("recognize", "recognize voice commands in WAV files"),
     "bake": ("bake", "bake a navigation scene headless (needs bpy)"),
+    "listen": ("listen", "listen for voice commands, JSON events on stdout (Blender's child)"),
 }
 
 

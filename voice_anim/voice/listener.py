@@ -31,6 +31,7 @@ class Listener:
         self._stop = threading.Event()
         self._talking = threading.Event()
         self._release = threading.Event()
+        self._names: tuple[list[str], list[str]] | None = None  # set_names() for the thread
         self._thread: threading.Thread | None = None
 
     @property
@@ -76,6 +77,11 @@ class Listener:
             self._talking.clear()
             self._release.set()
 
+    def set_names(self, names, clips=()) -> None:
+        """New runtime names and clip keywords (any thread); the listener thread hands them to
+        the recognizer before its next read, which applies them between utterances."""
+        self._names = (list(names), list(clips))
+
     def _emit(self, rec: Recognition | None) -> None:
         if rec is not None:
             rec.wall_time = time.monotonic()
@@ -85,6 +91,9 @@ class Listener:
         try:
             was_talking = False
             while not self._stop.is_set():
+                if self._names is not None:
+                    names, self._names = self._names, None
+                    self.recognizer.set_names(*names)
                 pcm = self.source.read(timeout=0.05)
                 talking = self.mode == "continuous" or self._talking.is_set()
                 if self.mode == "push_to_talk":

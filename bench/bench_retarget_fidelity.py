@@ -7,8 +7,9 @@ share of frames, root path ratio, satisfactory (``metrics.TARGETS``: <= 3 deg me
 <= 2 % skating, <= 1 % penetration, ratio 0.9-1.1), and the same metrics for an in-run NAIVE
 baseline (local rotations copied by name into the rig joints, no rest alignment, no direction
 correction, unscaled root, no IK). Also the time of parse + retarget + IK + BVH write, and the
-non-humanoid refusal (the crab). First it times parse + retarget + IK + write on a 5,000-frame
-CMU clip. --quick runs one file per convention and one timing repeat.
+non-humanoid refusal (the crab), and per file the worst frame of its
+worst bone (``metrics``' ``bone_dir_worst_by_joint``: bone@frame degrees). First it times parse +
+retarget + IK + write on a 5,000-frame CMU clip. --quick runs one file per convention and one timing repeat.
 """
 from __future__ import annotations
 
@@ -136,7 +137,9 @@ def main(argv=None) -> int:
                     f"{100 * x['penetration_share']:5.1f}% {x['root_path_ratio']:5.2f} "
                     f"{x['orientation_mean_deg']:5.1f} "
                     f"{'yes' if x['satisfactory'] else 'NO':>3}")
-        print(f"{rel[:44]:44} {mt['frames']:6d} {ms:6.0f} | {fmt(mt)} | naive: {fmt(nv)}")
+        worst_bone, worst = max(mt["bone_dir_worst_by_joint"].items(), key=lambda kv: kv[1]["deg"])
+        print(f"{rel[:44]:44} {mt['frames']:6d} {ms:6.0f} | {fmt(mt)} | naive: {fmt(nv)} | worst "
+              f"{worst_bone}@{worst['frame']} {worst['deg']:.0f}")
 
     def totals(rs, label):
         if not rs:

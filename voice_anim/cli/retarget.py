@@ -28,6 +28,7 @@ import time
 from ..errors import VoiceAnimError
 from ..motion.bvh import read_bvh, write_bvh
 from ..motion.retarget import RetargetOptions, result_to_motion, retarget
+from ..motion.smpl import read_npz
 from .addon import addon_module
 
 __all__ = ["main", "collect_inputs", "plan_outputs", "retarget_file"]
@@ -37,7 +38,7 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m voice_anim retarget",
                                 description="Retarget BVH files onto the 16-joint Voice Anim rig.")
     p.add_argument("inputs", nargs="+", metavar="FILES_OR_FOLDERS",
-                   help="BVH files, or folders searched recursively for *.bvh")
+                   help="BVH or AMASS/SMPL .npz files, or folders searched recursively for them")
     p.add_argument("--out", default="retargeted", metavar="DIR", help="output folder (default: %(default)s)")
     p.add_argument("--format", default="bvh", choices=("bvh", "blend", "fbx"), help="output format")
     p.add_argument("--mapping", default="auto", metavar="auto|NAME|FILE.json",
@@ -54,16 +55,16 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def collect_inputs(items: list[str]) -> tuple[list[str], list[str]]:
-    """(bvh files in a stable order, problems) from files and folders."""
+    """(.bvh and .npz files in a stable order, problems) from files and folders."""
     files, problems = [], []
     for item in items:
         if os.path.isdir(item):
             found = []
             for root, dirs, names in os.walk(item):
                 dirs.sort()
-                found += [os.path.join(root, n) for n in sorted(names) if n.lower().endswith(".bvh")]
+                found += [os.path.join(root, n) for n in sorted(names) if n.lower().endswith((".bvh", ".npz"))]
             if not found:
-                problems.append(f"{item}: folder holds no .bvh files")
+                problems.append(f"{item}: folder holds no .bvh or .npz files")
             files += found
         elif os.path.isfile(item):
             files.append(item)
@@ -104,7 +105,7 @@ def retarget_file(path: str, mapping: str = "auto", fps: float | None = None, ik
                   limits: bool = True):
     """Read + retarget one file -> (RetargetResult, seconds)."""
     t0 = time.perf_counter()
-    motion = read_bvh(path)
+    motion = read_npz(path) if path.lower().endswith(".npz") else read_bvh(path)
     opts = RetargetOptions(fps=fps, ik_legs=ik, foot_lock=ik, limits=limits)
     result = retarget(motion, mapping, opts)
     return result, time.perf_counter() - t0

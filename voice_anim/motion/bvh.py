@@ -430,20 +430,31 @@ def _sample_world(motion: Motion, n: int = 60) -> np.ndarray:
 
 
 def detect_up(motion: Motion) -> str:
-    """Up axis of the file ('Y', 'Z', '-Y', ...): head above feet over the clip when names say
-    which joints those are, else the axis of the largest extent of the posed skeleton."""
+    """Up axis of the file ('Y', 'Z', '-Y', ...): head (and hips) above feet over the clip when names say
+    which joints those are, else the axis of the largest extent of the posed skeleton (Y when
+    its extent is at least 0.8 of the largest)."""
     names = [n.lower() for n in motion.names]
     head = [i for i, n in enumerate(names) if "head" in n and "end" not in n]
     feet = [i for i, n in enumerate(names) if any(k in n for k in ("foot", "ankle", "toe"))]
     world = _sample_world(motion)
     if head and feet:
         v = np.median(world[:, head].mean(1) - world[:, feet].mean(1), axis=0)
+        hips = [i for i, n in enumerate(names) if n.rsplit(":", 1)[-1] in ("hips", "hip", "pelvis")]
+        if hips:  # the hips are above the feet too (an animal's head is as far in front as up)
+            v = v + np.median(world[:, hips].mean(1) - world[:, feet].mean(1), axis=0)
     else:
         ext = world.max(axis=(0, 1)) - world.min(axis=(0, 1))
         axis = int(np.argmax(ext))
         v = np.zeros(3)
         root = world[:, 0].mean(0)[axis]
         v[axis] = 1.0 if world[..., axis].max() - root >= root - world[..., axis].min() else -1.0
+        if ext[1] >= 0.8 * ext[axis]:
+            # BVH is Y-up by convention: a T-pose's arm span may exceed its height, and the hips
+            # sit near the middle of it; -Y only when the root is clearly nearer the top
+            root = world[:, 0].mean(0)[1]
+            axis, v = 1, np.array([0.0, 1.0, 0.0])
+            if root - world[..., 1].min() > 1.5 * (world[..., 1].max() - root):
+                v[1] = -1.0
     axis = int(np.argmax(np.abs(v)))
     name = "XYZ"[axis]
     return name if v[axis] >= 0 else "-" + name

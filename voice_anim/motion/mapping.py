@@ -10,7 +10,12 @@ topology and geometry: the hips are the joint with two limbs going down and a sp
 the chest is where two limbs leave the spine sideways, the thigh/shin (upper arm/forearm) pair is
 the two longest consecutive segments of a limb, left is +X when the toes point forward. A
 skeleton that is not a humanoid (the crab) raises :class:`~voice_anim.errors.MappingError`
-saying what was missing.
+saying what was missing. Topology ignores one-bone helpers (IK targets, poles, pelvis bones) and
+roll joints (straight, never bending) when it counts limbs, takes the head and the sides from an
+upright OFFSET pose, and derives a missing neck by splitting the chest -> head segment
+(``Mapping.derived``, made real by :func:`apply_derived`). Every automatic mapping is then
+checked against the structure of an animal (:func:`_humanoid_or_refuse`: a tail, a horizontal
+spine, four limbs of similar length reaching the floor); a mapping file is never checked.
 
 Additions beyond the shared API: ``Mapping.tails`` optionally names, for the end joints
 (Head_comp, hands, feet), the source joints whose mean position is the bone's tail (``"Name@end"``
@@ -32,7 +37,7 @@ from . import rotations as rot
 from .rig import JOINT_NAMES
 
 __all__ = ["Mapping", "PRESETS", "auto_map", "resolve_mapping", "MappingError", "clean_name",
-           "end_tail_spec"]
+           "end_tail_spec", "apply_derived"]
 
 END_JOINTS = ("Head_comp", "Left_Hand", "Right_Hand", "Left_Foot", "Right_Foot")
 
@@ -44,6 +49,9 @@ class Mapping:
     joints: dict[str, str]  # target joint name -> source joint name
     tails: dict[str, list[str]] = field(default_factory=dict)  # optional, end joints only
     method: str = "preset"
+    # joints the source lacks, made by splitting a segment: name -> [parent, child, fraction]
+    # (see apply_derived)
+    derived: dict[str, list] = field(default_factory=dict)
 
     def to_json(self) -> str:
         """The mapping as JSON text (the format :meth:`from_json` and ``.json`` mapping files
@@ -51,7 +59,7 @@ class Mapping:
         return json.dumps({"format": "voice_anim.motion.mapping", "version": 1, "preset": self.preset,
                            "method": self.method,
                            "joints": {k: self.joints[k] for k in JOINT_NAMES if k in self.joints},
-                           "tails": self.tails}, indent=2)
+                           "tails": self.tails, "derived": self.derived}, indent=2)
 
     @classmethod
     def from_json(cls, text_or_path) -> "Mapping":
@@ -79,7 +87,10 @@ class Mapping:
                                f"{', '.join(JOINT_NAMES)}")
         tails = {str(k): [str(x) for x in (v if isinstance(v, list) else [v])]
                  for k, v in (data.get("tails") or {}).items()}
-        return cls(str(data.get("preset", "custom")), joints, tails, str(data.get("method", "file")))
+        derived = {str(k): [str(v[0]), str(v[1]), float(v[2])] for k, v in (data.get("derived") or {}).items()
+                   if isinstance(v, list) and len(v) == 3}
+        return cls(str(data.get("preset", "custom")), joints, tails, str(data.get("method", "file")),
+                   derived)
 
     def missing(self) -> list[str]:
         """Rig joints without a source joint."""
@@ -87,7 +98,13 @@ class Mapping:
 
     def validate(self, motion) -> None:
         """Raise MappingError unless every rig joint maps to a joint of ``motion``."""
-        names = set(motion.names)
+        names = set(motion.names) | set(self.derived)
+        bad = [f"{k} ({p} -> {c})" for k, (p, c, _t) in self.derived.items()
+               if p not in motion.names or c not in motion.names or motion.joints[motion.index(c)].parent
+               != motion.index(p)]
+        if bad:
+            raise MappingError(f"mapping '{self.preset}': derived joint(s) {', '.join(bad)} do not split a "
+                               f"parent -> child segment of {os.path.basename(motion.path or 'the clip')}")
         missing = self.missing()
         if missing:
             raise MappingError(f"mapping '{self.preset}' leaves rig joint(s) unmapped: "
@@ -163,6 +180,11 @@ _PRESET_TABLES: dict[str, dict[str, tuple[str, ...]]] = {
                      "hand_{s}", "thigh_{s}", "calf_{s}", "foot_{s}", L="l", R="r"),
     "bandai_namco": _sided("Hips", "Spine", "Neck", "Head", "UpperArm_{s}", "LowerArm_{s}",
                            "Hand_{s}", "UpperLeg_{s}", "LowerLeg_{s}", "Foot_{s}", L="L", R="R"),
+    # SMPL's 'shoulder' is the upper arm ('collar' the clavicle), 'foot' the toes, 'hand' the fingers
+    "smpl": _sided("pelvis", "spine1", "neck", "head", "{s}_shoulder", "{s}_elbow", "{s}_wrist",
+                   "{s}_hip", "{s}_knee", "{s}_ankle", L="left", R="right"),
+    "smpl_short": _sided("pelvis", "spine1", "neck", "head", "{s}_shoulder", "{s}_elbow", "{s}_wrist",
+                         "{s}_hip", "{s}_knee", "{s}_ankle", L="L", R="R"),
 }
 PRESET_DESCRIPTIONS = {
     "cmu": "CMU cgspeed MotionBuilder-friendly (Hips, Spine, Neck1, LeftArm, LeftUpLeg...)",
@@ -175,6 +197,8 @@ PRESET_DESCRIPTIONS = {
     "cc": "Reallusion Character Creator (CC_Base_Hip, CC_Base_L_Upperarm...)",
     "unreal": "Unreal mannequin (pelvis, spine_01, upperarm_l, thigh_l, calf_l...)",
     "bandai_namco": "Bandai-Namco research dataset (Hips, UpperArm_L, UpperLeg_L...)",
+    "smpl": "SMPL / AMASS / HumanML3D (pelvis, left_hip, left_knee, left_ankle, spine1...)",
+    "smpl_short": "SMPL short names (Pelvis, L_Hip, L_Knee, L_Ankle, Spine1...)",
 }
 PRESETS = _PRESET_TABLES  # name -> {target joint: candidate cleaned source names}
 
@@ -238,30 +262,48 @@ def _path(parents, a, b) -> list[int]:
 
 
 def _limb_pair(chain: list[int], pos, samples=None) -> tuple[int, int, int] | None:
-    """(upper, lower, end) joints of a limb chain: the middle one is the joint that bends the
-    most over the clip (elbow/knee); without motion, the two longest consecutive segments."""
-    # collapse joints sitting on the same point (zero-length segments), keep the first
+    """(upper, lower, end) joints of a limb chain (elbow/knee in the middle): joints on the same
+    point are collapsed, and so are roll/twist joints (straight in the pose and never bending
+    over the clip); then the middle joint is the one that bends the most over the clip between
+    two segments over half the longest one (without motion: the two longest segments)."""
     keep = [chain[0]]
     for k in chain[1:]:
         if np.linalg.norm(pos[k] - pos[keep[-1]]) > 1e-6:
             keep.append(k)
     if len(keep) < 3:
         return None
+    spread = None
     if samples is not None and samples.shape[0] >= 3:
-        pts = samples[:, keep]  # (S, n, 3)
-        a = pts[:, 1:-1] - pts[:, :-2]
-        b = pts[:, 2:] - pts[:, 1:-1]
-        cos = np.sum(a * b, -1) / np.maximum(np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1), 1e-12)
-        spread = np.degrees(np.arccos(np.clip(cos, -1, 1))).std(axis=0)
-        seg = np.linalg.norm(np.diff(pos[keep], axis=0), axis=1)
-        # ignore tiny segments (fingers, toes) as the bending joint's neighbours
-        long_enough = (seg[:-1] > 0.25 * seg.max()) & (seg[1:] > 0.25 * seg.max())
+        spread = _bend_spread(samples[:, keep])
+    # a roll joint keeps its (straight) angle exactly: a walking elbow still varies by degrees
+    straight = _bend_angles(pos[keep][None])[0] < 10.0
+    straight &= spread < 0.5 if spread is not None else False
+    if np.any(straight) and len(keep) - int(straight.sum()) >= 3:
+        inner = [k for k, s in zip(keep[1:-1], straight, strict=True) if not s]
+        keep = [keep[0], *inner, keep[-1]]
+        spread = None if spread is None else _bend_spread(samples[:, keep])
+    seg = np.linalg.norm(np.diff(pos[keep], axis=0), axis=1)
+    if spread is not None:
+        # the joint that bends the most, between two segments of limb size (not toes/fingers)
+        long_enough = (seg[:-1] > 0.5 * seg.max()) & (seg[1:] > 0.5 * seg.max())
         if np.any(long_enough) and spread[long_enough].max() > 5.0:
             k = int(np.argmax(np.where(long_enough, spread, -1.0)))
             return keep[k], keep[k + 1], keep[k + 2]
-    seg = np.linalg.norm(np.diff(pos[keep], axis=0), axis=1)
     k = int(np.argmax(seg[:-1] + seg[1:]))
     return keep[k], keep[k + 1], keep[k + 2]
+
+
+def _bend_angles(pts: np.ndarray) -> np.ndarray:
+    """(S, n-2) angles (deg) between consecutive segments of the (S, n, 3) point chains."""
+    a = pts[:, 1:-1] - pts[:, :-2]
+    b = pts[:, 2:] - pts[:, 1:-1]
+    cos = np.sum(a * b, -1) / np.maximum(np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1), 1e-12)
+    return np.degrees(np.arccos(np.clip(cos, -1, 1)))
+
+
+def _bend_spread(pts: np.ndarray) -> np.ndarray:
+    """(n-2,) standard deviation over samples of each interior joint's bend angle (deg)."""
+    return _bend_angles(pts).std(axis=0)
 
 
 def topology_map(motion) -> Mapping:
@@ -291,13 +333,33 @@ def topology_map(motion) -> Mapping:
         legs.append(pair)
     _c, leaves, d, _far = max(up, key=lambda s: s[2][:, 1].max())
     top = leaves[int(np.argmax(d[:, 1]))]
+    rest = motion.rest_positions()
+    upright = bool(np.ptp(rest[:, 1]) >= 0.8 * np.ptp(rest, axis=0).max())
+    if upright:
+        # an upright OFFSET pose tells the head from raised arms better than frame 0
+        top = leaves[int(np.argmax(rest[leaves, 1]))]
     head_path = _path(parents, hips, top)[1:]
     chest, arms = _chest_and_arms(motion, hips, head_path, children, pos, ends, samples, height, fname)
-    trunk, neck, head = _trunk_neck_head(motion, head_path, chest, hips, ends[top], pos, height, fname)
-    left_dir = _left_direction(legs, children, pos, ends)
-    legs.sort(key=lambda pr: -float(pos[list(pr)].mean(0) @ left_dir))
-    arms.sort(key=lambda pr: -float(pos[list(pr)].mean(0) @ left_dir))
+    has_tip = motion.joints[top].end_site is not None and \
+        float(np.linalg.norm(motion.joints[top].end_site)) > 1e-9
+    trunk, neck, head = _trunk_neck_head(motion, head_path, chest, hips, ends[top], pos, height, fname,
+                                         has_tip)
+    derived = {}
+    if neck < 0:  # no neck joint: split the chest -> head segment in two
+        neck_name = _free_name(names, f"{names[head]}_neck")
+        derived[neck_name] = [names[chest], names[head], 0.5]
+    side_pos, side_ends = pos, ends
+    if upright:  # an upright OFFSET pose says where the toes point better than frame 0 (a dance)
+        side_pos = rest
+        side_ends = rest + np.array([np.zeros(3) if j.end_site is None else j.end_site for j in motion.joints])
+    left_dir = _left_direction(legs, children, side_pos, side_ends)
+    # the side of a limb is where its upper joint sits (legs may cross in frame 0; hips never)
+    legs.sort(key=lambda pr: -float(side_pos[pr[0]] @ left_dir))
+    arms.sort(key=lambda pr: -float(side_pos[pr[0]] @ left_dir))
     j = {"Hip": hips, "Trunk_comp": trunk, "Neck": neck, "Head_comp": head}
+    all_names = list(names) + list(derived)
+    if neck < 0:
+        j["Neck"] = len(names)
     for side, leg, arm in zip(("Left", "Right"), legs, arms, strict=True):
         j[f"{side}_Thigh"], j[f"{side}_Shin"], j[f"{side}_Foot"] = leg
         j[f"{side}_Shoulder"], j[f"{side}_Forearm"], j[f"{side}_Hand"] = arm
@@ -305,7 +367,16 @@ def topology_map(motion) -> Mapping:
     if len(set(used)) != len(used):
         raise MappingError(f"{fname}: topology mapping is ambiguous (a source joint would drive two "
                            "rig joints); give a .json mapping")
-    return Mapping("topology", {k: names[v] for k, v in j.items()}, {}, "topology")
+    return Mapping("topology", {k: all_names[v] for k, v in j.items()}, {}, "topology", derived)
+
+
+def _free_name(names, base: str) -> str:
+    """``base``, or ``base`` with a number, not among ``names``."""
+    out, k = base, 1
+    while out in names:
+        k += 1
+        out = f"{base}{k}"
+    return out
 
 
 def _topology_pose(motion) -> tuple:
@@ -335,6 +406,20 @@ def _subtree_reach(children, ends, c) -> tuple:
     return leaves, ends[leaves]
 
 
+def _segments(children, pos, ends, c) -> int:
+    """Number of non-zero segments on the longest joint chain of the subtree at ``c`` (its End
+    Sites count as one segment)."""
+    best, stack = 0, [(c, 0)]
+    scale = float(np.ptp(pos, axis=0).max()) or 1.0
+    while stack:
+        k, n = stack.pop()
+        if not children[k]:
+            best = max(best, n + (np.linalg.norm(ends[k] - pos[k]) > 1e-6 * scale))
+        for ch in children[k]:
+            stack.append((ch, n + (np.linalg.norm(pos[ch] - pos[k]) > 1e-6 * scale)))
+    return best
+
+
 def _find_hips(names, children, pos, ends, height: float, fname: str) -> tuple:
     """(hips, downward limbs, upward limbs): the first joint with three or four limbs, two of
     them going down and one up; each limb is (child, leaves, leaf offsets, farthest leaf)."""
@@ -346,8 +431,8 @@ def _find_hips(names, children, pos, ends, height: float, fname: str) -> tuple:
             leaves, pts = _subtree_reach(children, ends, c)
             d = pts - pos[h]
             reach = np.linalg.norm(d, axis=1)
-            if reach.max() < sig:
-                continue
+            if reach.max() < sig or _segments(children, pos, ends, c) < 2:
+                continue  # too short, or one bone (a helper: IK target, pole, pelvis bone)
             far = leaves[int(np.argmax(reach))]
             subs.append((c, leaves, d, far))
         if len(subs) < 3:
@@ -371,14 +456,20 @@ def _chest_and_arms(motion, hips, head_path, children, pos, ends, samples, heigh
     """(chest, [two arm joint pairs]): the first joint on the head path with two sideways limbs
     reaching over 0.2 of the height, the two longest taken as arms."""
     names, parents = motion.names, motion.parents
+    rest_ends = motion.rest_positions()
+    for i, j in enumerate(motion.joints):
+        if j.end_site is not None and not children[i]:
+            rest_ends[i] = rest_ends[i] + j.end_site
     for k in head_path:
         side = []
         for ch in children[k]:
             if ch in head_path:
                 continue
             lv, pts = _subtree_reach(children, ends, ch)
-            reach = np.linalg.norm(pts - pos[k], axis=1)
-            if reach.max() > 0.2 * height:
+            # the farther of frame 0 and the OFFSET pose (frame 0 may fold an arm on the chest)
+            reach = np.maximum(np.linalg.norm(pts - pos[k], axis=1),
+                               np.linalg.norm(rest_ends[lv] - rest_ends[k], axis=1))
+            if reach.max() > 0.2 * height and _segments(children, pos, ends, ch) >= 2:
                 far_leaf = lv[int(np.argmax(reach))]
                 side.append((ch, far_leaf, float(reach.max())))
         if len(side) >= 2:
@@ -395,10 +486,13 @@ def _chest_and_arms(motion, hips, head_path, children, pos, ends, samples, heigh
                        f"{names[hips]!r} has no joint with two arms leaving sideways")
 
 
-def _trunk_neck_head(motion, head_path, chest, hips, top_pt, pos, height: float, fname: str) -> tuple:
+def _trunk_neck_head(motion, head_path, chest, hips, top_pt, pos, height: float, fname: str,
+                     has_tip: bool = True) -> tuple:
     """(trunk, neck, head) on the head path: the trunk is the first joint above the hips with a
     non-zero offset, the head the last joint at least 0.06 of the height below the top point
-    ``top_pt``, the neck its parent."""
+    ``top_pt`` (the top joint itself when it has no End Site, ``has_tip`` False, and sits that
+    far from its parent), the neck its parent; -1 for the neck when the head sits straight on
+    the chest (the caller derives one)."""
     names, parents = motion.names, motion.parents
     i_chest = head_path.index(chest)
     trunk = next((k for k in head_path[:i_chest + 1] if np.linalg.norm(pos[k] - pos[hips]) > 1e-6 * height),
@@ -408,12 +502,15 @@ def _trunk_neck_head(motion, head_path, chest, hips, top_pt, pos, height: float,
         raise MappingError(f"{fname}: nothing above the chest {names[chest]!r} for the neck and head")
     cand = [k for k in above if np.linalg.norm(top_pt - pos[k]) >= 0.06 * height]
     head = cand[-1] if cand else above[-1]
-    neck = int(parents[head]) if parents[head] != chest and parents[head] >= 0 else head
-    if neck == head:
+    top = above[-1]
+    if not has_tip and head != top and np.linalg.norm(pos[top] - pos[int(parents[top])]) >= 0.06 * height:
+        head = top  # a head joint without End Site or children (Human3.6M): its own point is the top
+    neck = int(parents[head]) if parents[head] != chest and parents[head] >= 0 else -1
+    if neck == -1 and head == chest:
         raise MappingError(f"{fname}: cannot tell the neck from the head above {names[chest]!r}")
-    if trunk in (chest, neck) and trunk == neck:
+    if trunk == neck:
         raise MappingError(f"{fname}: the spine is too short to map")
-    return trunk, neck, head
+    return trunk, neck, head  # neck -1: none, derived by splitting chest -> head
 
 
 def _left_direction(legs, children, pos, ends) -> np.ndarray:
@@ -480,19 +577,106 @@ def auto_map(motion) -> Mapping:
     for name, table in _PRESET_TABLES.items():
         joints = _match_preset(motion.names, table)
         if len(joints) == len(JOINT_NAMES):
-            return Mapping(name, joints, {}, "preset")
+            return _humanoid_or_refuse(motion, Mapping(name, joints, {}, "preset"))
         if len(joints) > len(best_partial):
             best_partial = joints
     syn = synonym_map(motion)
     if len(syn) == len(JOINT_NAMES):
-        return Mapping("auto", syn, {}, "names")
+        return _humanoid_or_refuse(motion, Mapping("auto", syn, {}, "names"))
     try:
-        return topology_map(motion)
+        return _humanoid_or_refuse(motion, topology_map(motion))
     except MappingError as exc:
         partial = syn if len(syn) > len(best_partial) else best_partial
         missing = [n for n in JOINT_NAMES if n not in partial]
         raise MappingError(f"{exc} (names matched {len(partial)} of {len(JOINT_NAMES)} rig joints; "
                            f"missing: {', '.join(missing)})") from None
+
+
+# --------------------------------------------------------------------------- non-humanoids
+SPINE_MAX_TILT_DEG = 55.0  # hips -> neck this far from vertical: a horizontal (animal) spine
+FLOOR_SHARE = 0.15  # of the height: a hand this near the floor "reaches the floor"
+LIMB_RATIO = (0.6, 1.6)  # arm length / leg length of "four limbs of similar length"
+TAIL_SHARE = 0.25  # of the height: an unmapped chain at the hips at least this long is a tail
+
+
+def _humanoid_or_refuse(motion, mp: Mapping) -> Mapping:
+    """``mp``, or MappingError saying why the structure is not a humanoid's: a tail, or (in
+    both the OFFSET pose and frame 0) a horizontal spine or four limbs of similar length that
+    all reach the floor. A mapping given explicitly (``--mapping`` file) never comes here."""
+    fname = os.path.basename(motion.path or "the clip")
+    idx = {n: i for i, n in enumerate(motion.names)}
+    if any(v not in idx for v in mp.joints.values()):
+        return mp  # a derived joint: checked on its neighbours below
+    J = {t: idx[s] for t, s in mp.joints.items()}
+    poses = [motion.rest_positions()]
+    if motion.n_frames:
+        poses.append(motion.subset_frames([0]).world_positions()[0])
+    reasons = [_pose_reasons(p, J, motion.names) for p in poses]
+    common = [r for r in reasons[0] if any(r.split(":")[0] == o.split(":")[0] for o in reasons[-1])]
+    tail = _tail_reason(motion, J, poses[0])
+    if tail:
+        common.append(tail)
+    if common:
+        raise MappingError(f"{fname} does not look like a humanoid: {'; '.join(common)}. Map it by hand "
+                           "with a .json mapping (--mapping) if it is one")
+    return mp
+
+
+def _pose_reasons(pos: np.ndarray, J: dict, names) -> list[str]:
+    """Reasons (``'key: words'``) a pose is an animal's: horizontal spine, four limbs to the floor."""
+    out = []
+    height = float(np.ptp(pos[:, 1])) or 1.0
+    spine = pos[J["Neck"]] - pos[J["Hip"]]
+    tilt = np.degrees(np.arccos(np.clip(spine[1] / max(np.linalg.norm(spine), 1e-12), -1, 1)))
+    if tilt > SPINE_MAX_TILT_DEG:
+        out.append(f"spine: the spine from {names[J['Hip']]!r} to {names[J['Neck']]!r} is {tilt:.0f} deg from vertical "
+                   f"(horizontal, over {SPINE_MAX_TILT_DEG:.0f})")
+    floor = float(pos[:, 1].min())
+    limbs = {}
+    for side in ("Left", "Right"):
+        for a, b, c in (("Shoulder", "Forearm", "Hand"), ("Thigh", "Shin", "Foot")):
+            ks = [J[f"{side}_{x}"] for x in (a, b, c)]
+            limbs[f"{side}_{a}"] = (float(np.linalg.norm(pos[ks[1]] - pos[ks[0]]) +
+                                          np.linalg.norm(pos[ks[2]] - pos[ks[1]])),
+                                    float(pos[ks[2], 1] - floor))
+    arm = np.mean([limbs[f"{s}_Shoulder"][0] for s in ("Left", "Right")])
+    leg = np.mean([limbs[f"{s}_Thigh"][0] for s in ("Left", "Right")]) or 1e-9
+    low = all(v[1] < FLOOR_SHARE * height for v in limbs.values())
+    if low and LIMB_RATIO[0] <= arm / leg <= LIMB_RATIO[1]:
+        out.append(f"limbs: four limbs of similar length (arm/leg {arm / leg:.2f}) all reach the floor")
+    return out
+
+
+def _tail_reason(motion, J: dict, pos: np.ndarray) -> str:
+    """Words for a tail (a chain of two or more segments at least TAIL_SHARE of the height long
+    leaving the hips, with no mapped joint in it), or ''."""
+    names = motion.names
+    children = [[] for _ in names]
+    for i, p in enumerate(motion.parents):
+        if p >= 0:
+            children[p].append(i)
+    mapped = set(J.values())
+    height = float(np.ptp(pos[:, 1])) or 1.0
+    ends = pos.copy()
+    for i, j in enumerate(motion.joints):
+        if j.end_site is not None:
+            ends[i] = pos[i] + j.end_site
+    for c in children[J["Hip"]]:
+        sub = [c, *[k for k in range(len(names)) if c in _ancestors(motion.parents, k)]]
+        if mapped & set(sub):
+            continue
+        reach = float(np.linalg.norm(ends[sub] - pos[J["Hip"]], axis=1).max())
+        if reach >= TAIL_SHARE * height and _segments(children, pos, ends, c) >= 2:
+            return f"a tail ({names[c]!r}, {reach / height:.2f} of the height) leaves the hips {names[J['Hip']]!r}"
+    return ""
+
+
+def _ancestors(parents, k) -> set:
+    out = set()
+    while parents[k] >= 0:
+        k = int(parents[k])
+        out.add(k)
+    return out
 
 
 def resolve_mapping(motion, spec="auto") -> Mapping:
@@ -511,6 +695,36 @@ def resolve_mapping(motion, spec="auto") -> Mapping:
         raise MappingError(f"mapping must be 'auto', a preset name, a .json path or a Mapping, not {spec!r}")
     m.validate(motion)
     return m
+
+
+def apply_derived(motion, mp: Mapping):
+    """``motion`` with the joints ``mp.derived`` names inserted (``motion`` itself when there are
+    none): each splits its parent -> child segment at ``fraction``, has no channels (it turns
+    with its parent) and becomes the child's parent, so every existing joint keeps its motion."""
+    if not mp.derived:
+        return motion
+    out = motion.copy()
+    for name, (parent, child, t) in mp.derived.items():
+        if name in out.names:
+            continue
+        c = out.index(child)
+        p = out.index(parent)
+        joints = list(out.joints)
+        cj = joints[c]
+        starts = out._channel_starts()
+        data = out.channel_data.copy()
+        for k, ch in enumerate(cj.channels):  # a child's position channels are its full offset
+            if ch.endswith("position"):
+                data[:, starts[c] + k] -= t * cj.offset["XYZ".index(ch[0])]
+        new = type(cj)(name, p, cj.offset * t, [], None)
+        cj.offset = cj.offset * (1.0 - t)
+        for j in joints:
+            if j.parent >= c:
+                j.parent += 1
+        cj.parent = c
+        joints.insert(c, new)
+        out = type(out)(joints, out.frame_time, data, out.path, list(out.warnings), dict(out.meta))
+    return out
 
 
 def end_tail_spec(motion, source_joint: str, target_joint: str) -> list[str]:

@@ -3,6 +3,8 @@
 * ``bone_dir_mean_deg`` / ``bone_dir_p95_deg``: angle between the world direction of each rig
   bone (head -> tail) and the direction of the source bone it is mapped from (mapped joint ->
   next mapped joint, or fingers/toes/End Site for the end bones), over all 16 bones and frames.
+* ``bone_dir_worst_by_joint``: per rig bone, the frame with the largest direction error and
+  that error (where to look for outliers).
 * ``skate_share``: share of source foot-contact frames (detected on the source ankles, see
   :mod:`voice_anim.motion.contacts`) in which the rig's ankle moves horizontally faster than
   ``SKATE_SPEED`` leg lengths per second; ``skate_speed`` is the mean normalised horizontal
@@ -24,10 +26,11 @@ import numpy as np
 
 from . import bvh
 from . import rotations as rot
+from .mapping import apply_derived
 from .rig import RIG
 from .skeleton import reference_frames, source_skeleton
 
-__all__ = ["evaluate", "TARGETS", "SKATE_SPEED", "PENETRATION_TOL", "bone_direction_errors"]
+__all__ = ["evaluate", "TARGETS", "SKATE_SPEED", "PENETRATION_TOL", "bone_direction_errors", "worst_frames"]
 
 SKATE_SPEED = 0.1  # leg lengths per second (about 9.5 cm/s on the rig)
 PENETRATION_TOL = 0.02  # metres
@@ -43,6 +46,15 @@ def bone_direction_errors(src_dirs: np.ndarray, heads: np.ndarray, tails: np.nda
     return np.degrees(np.arccos(cos))
 
 
+def worst_frames(err: np.ndarray, names) -> dict:
+    """{rig joint: {"frame": index of its worst frame, "deg": the error there}} of (F,16)
+    bone-direction errors ``err`` (empty clips give frame -1, 0 deg)."""
+    if err.shape[0] == 0:
+        return {n: {"frame": -1, "deg": 0.0} for n in names}
+    at = np.argmax(err, axis=0)
+    return {n: {"frame": int(at[k]), "deg": float(err[at[k], k])} for k, n in enumerate(names)}
+
+
 def _path_length(xz: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(xz, axis=0), axis=-1).sum()) if len(xz) > 1 else 0.0
 
@@ -53,7 +65,7 @@ def evaluate(source_motion, result, mapping, *, source=None, rig=RIG) -> dict:
         m = bvh.normalize(source_motion)
         if m.n_frames != result.n_frames:
             m = m.resample(1.0 / result.frame_time)
-        source = source_skeleton(m, mapping, rig, result.rest_used or "auto")
+        source = source_skeleton(apply_derived(m, mapping), mapping, rig, result.rest_used or "auto")
     heads = result.world_positions
     tails = result.tails
     if tails is None:
@@ -86,6 +98,7 @@ def evaluate(source_motion, result, mapping, *, source=None, rig=RIG) -> dict:
         "bone_dir_p95_deg": float(np.percentile(err, 95)),
         "bone_dir_max_deg": float(err.max()),
         "bone_dir_mean_by_joint": {n: float(err[:, k].mean()) for k, n in enumerate(rig.names)},
+        "bone_dir_worst_by_joint": worst_frames(err, rig.names),
         "orientation_mean_deg": None if orient is None else float(orient.mean()),
         "orientation_p95_deg": None if orient is None else float(np.percentile(orient, 95)),
         "skate_share": skate_share,

@@ -60,7 +60,7 @@ from . import bvh as bvh_mod
 from . import contacts as contacts_mod
 from . import ik as ik_mod
 from . import rotations as rot
-from .mapping import Mapping, resolve_mapping
+from .mapping import Mapping, apply_derived, resolve_mapping
 from .metrics import evaluate
 from .rig import RIG, Rig
 from .skeleton import SourceSkeleton, desired_frames, source_joints_read, source_skeleton
@@ -459,6 +459,7 @@ def retarget(motion, mapping="auto", options: RetargetOptions | None = None,
     if m.n_frames == 0:
         raise bvh_mod.BVHError("the clip has no frames to retarget", motion.path)
     mp = resolve_mapping(m, mapping)
+    m = apply_derived(m, mp)
     world = m.world_transforms_of(source_joints_read(m, mp, rig))
     src = source_skeleton(m, mp, rig, opts.rest, world)
     solver = _Solver(rig)
@@ -579,7 +580,12 @@ def _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads, tails, contac
         toe = tails[kf]
         lift = np.maximum.reduce([np.zeros(F), rig.heads[kf, 1] - goal[:, 1],
                                   rig.tails[kf, 1] - (toe[:, 1] + goal[:, 1] - ankle[:, 1])])
-        goal[:, 1] += lift
+        # a foot in the air keeps the source's leg shape (bending the knee to clear the floor
+        # was the worst frame of whole takes, e.g. a T-pose frame 0): _lift_root raises the
+        # hips there instead; near contacts (the lock blend) the IK lifts the foot
+        near = contacts_mod.lock_weights(contacts[:, side_i], blend)[0] > 0 if opts.foot_lock else \
+            contacts[:, side_i]
+        goal[:, 1] += np.where(near, lift, 0.0)
         active = rot.vnorm(goal - ankle) > 1e-6
         if not np.any(active):
             continue

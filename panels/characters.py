@@ -6,6 +6,7 @@ from ..operators.motion.clip_io import active_clip
 from ..operators.navigation import scene_io
 from ..voice_anim.navigation.model import NavState
 from .main import VoiceAnimPanel
+from .text import Fit
 
 # States shown with a warning icon: the character cannot do what it was told.
 PROBLEM_STATES = {s.value for s in (NavState.UNREACHABLE, NavState.GOAL_GONE, NavState.NO_FREE_CELL,
@@ -39,11 +40,12 @@ class VOICEANIM_UL_characters(UIList):
         if rank is None or item.name not in rank:     # drawn without filter_items first
             rank = _character_ranks(context.scene)
         number = rank.get(item.name, -1) + 1
-        row = layout.row(align=True)
-        row.label(text=f"{number}. {item.name}",
-                  icon='ARMATURE_DATA' if item.type == 'ARMATURE' else 'EMPTY_AXIS')
-        row.label(text=_clip_label(item), icon='ACTION')
-        row.label(text=f"{item.voice_anim.nav.speed:.2f} m/s")
+        # name, clip, speed: each column as wide as its text; speed, then clip, give way
+        Fit(context, "Characters").list_row().columns(layout, [
+            (f"{number}. {item.name}", 'ARMATURE_DATA' if item.type == 'ARMATURE' else
+             'EMPTY_AXIS', False),
+            (_clip_label(item), 'NONE', True),
+            (f"{item.voice_anim.nav.speed:.2f} m/s", 'NONE', True)])
 
     def filter_items(self, context, data, propname):
         objects = getattr(data, propname)
@@ -68,7 +70,7 @@ class VOICEANIM_PT_characters(VoiceAnimPanel, Panel):
         layout.operator("voiceanim.add_character", icon='ADD')
         chars = scene_io.characters(scene)
         if not chars:
-            layout.label(text="No characters yet: add one", icon='INFO')
+            Fit(context, "Characters").label(layout, "No characters yet: add one", icon='INFO')
         else:
             layout.template_list("VOICEANIM_UL_characters", "", scene, "objects",
                                  scene.voice_anim.nav, "character_index", rows=3)
@@ -76,16 +78,21 @@ class VOICEANIM_PT_characters(VoiceAnimPanel, Panel):
         if obj is None or obj.type not in {'ARMATURE', 'EMPTY'}:
             return
         box = layout.box()
+        fit = Fit(context, "Characters").box()
         box.prop(obj.voice_anim.nav, "is_character")
         if obj in chars:
             nav = obj.voice_anim.nav
-            box.prop(nav, "goal")
+            fit.label(box, f"{obj.name}: {_clip_label(obj)}, {nav.speed:.2f} m/s",
+                      icon='ACTION')
+            col = box.column()
+            col.use_property_split = True
+            col.use_property_decorate = False
+            fit.split_prop(col, nav, "goal", text="Goal")
             if nav.status:
-                box.label(text=nav.status[:80], icon='ERROR' if nav.state in PROBLEM_STATES
+                fit.label(box, nav.status, icon='ERROR' if nav.state in PROBLEM_STATES
                           else 'INFO')
             if nav.previous_action:
                 box.operator("voiceanim.restore_previous_action", icon='LOOP_BACK')
-
 
 classes = (VOICEANIM_UL_characters, VOICEANIM_PT_characters)
 register, unregister = bpy.utils.register_classes_factory(classes)

@@ -7,6 +7,7 @@ import bpy
 
 from ..operators.navigation import scene_io
 from ..operators.voice import listening as voice_listening
+from .text import Fit
 
 
 class VoiceAnimPanel:
@@ -24,10 +25,12 @@ class VOICEANIM_PT_main(VoiceAnimPanel, bpy.types.Panel):
         scene = context.scene
         chars = len(scene_io.characters(scene))
         listening = voice_listening.controller.listening and scene.voice_anim.voice.listening
+        half = Fit(context, "Voice Anim").part(0.5)
         row = self.layout.row()
-        row.label(text=f"{chars} character{'s' if chars != 1 else ''}", icon='ARMATURE_DATA')
-        row.label(text="Listening" if listening else "Not listening",
-                  icon='REC' if listening else 'PAUSE')
+        half.label(row, f"{chars} character{'s' if chars != 1 else ''}", icon='ARMATURE_DATA',
+                   wrap=False)
+        half.label(row, "Listening" if listening else "Not listening",
+                   icon='REC' if listening else 'PAUSE', wrap=False)
 
 
 classes = (VOICEANIM_PT_main,)

@@ -2,7 +2,17 @@
 import bpy
 
 from ..operators.navigation import scene_io
+from ..operators.navigation.props import OBSTACLES_COLLECTION, TARGETS_COLLECTION
 from .main import VoiceAnimPanel
+from .text import Fit
+
+
+def _collection_in_effect(layout, fit, nav, name: str, coll, default: str) -> None:
+    """The collection field, and when it is empty the collection used instead."""
+    fit.split_prop(layout, nav, name)
+    if getattr(nav, name) is None:
+        fit.label(layout, f"Using \u201c{coll.name if coll else default}\u201d"
+                  + ("" if coll else " (made when needed)"), icon='INFO')
 
 
 class VOICEANIM_PT_navigation(VoiceAnimPanel, bpy.types.Panel):
@@ -16,38 +26,41 @@ class VOICEANIM_PT_navigation(VoiceAnimPanel, bpy.types.Panel):
         nav = scene.voice_anim.nav
         layout.use_property_split = True
         layout.use_property_decorate = False
-        layout.prop(nav, "ground_object")
-        layout.prop(nav, "auto_extent")
+        fit = Fit(context, "Scene")
+        fit.split_prop(layout, nav, "ground_object")
+        fit.split_prop(layout, nav, "auto_extent")
         col = layout.column(align=True)
         col.enabled = not nav.auto_extent or nav.ground_object is None
-        col.prop(nav, "grid_origin")
-        col.prop(nav, "grid_width", text="Grid Size X")
-        col.prop(nav, "grid_height", text="Y")
-        layout.prop(nav, "cell_size")
-        layout.prop(nav, "show_overlay")
+        fit.split_prop(col, nav, "grid_origin")
+        fit.split_prop(col, nav, "grid_width", text="Grid Size X")
+        fit.split_prop(col, nav, "grid_height", text="Y")
+        fit.split_prop(layout, nav, "cell_size")
+        fit.split_prop(layout, nav, "show_overlay", text="Grid Overlay")
 
         layout.separator()
-        layout.prop(nav, "obstacles_collection")
+        _collection_in_effect(layout, fit, nav, "obstacles_collection",
+                              scene_io.obstacles_collection(scene), OBSTACLES_COLLECTION)
         obstacles = scene_io.obstacle_objects(scene)
         row = layout.row()
-        row.label(text=f"{len(obstacles)} obstacle{'s' if len(obstacles) != 1 else ''}",
-                  icon='MESH_CUBE')
-        row.operator("voiceanim.add_obstacle", icon='ADD')
+        half = fit.part(0.5)
+        half.label(row, f"{len(obstacles)} obstacle{'s' if len(obstacles) != 1 else ''}",
+                   icon='MESH_CUBE', wrap=False)
+        half.operator(row, "voiceanim.add_obstacle", "Add Obstacle", 'ADD')
 
-        layout.prop(nav, "targets_collection")
+        _collection_in_effect(layout, fit, nav, "targets_collection",
+                              scene_io.targets_collection(scene), TARGETS_COLLECTION)
         targets = scene_io.target_objects(scene)
         col = layout.column(align=True)
         for obj in targets[:6]:
-            col.label(text=obj.name, icon='EMPTY_SINGLE_ARROW')
+            fit.label(col, obj.name, icon='EMPTY_SINGLE_ARROW')
         if len(targets) > 6:
-            col.label(text=f"... and {len(targets) - 6} more")
+            fit.label(col, f"... and {len(targets) - 6} more")
         if not targets:
-            col.label(text="No targets: add one at the 3D cursor", icon='INFO')
-        layout.operator("voiceanim.add_target", icon='ADD')
+            fit.label(col, "No targets: add one at the 3D cursor", icon='INFO')
+        fit.operator(layout, "voiceanim.add_target", "Add Target", 'ADD')
         obj = context.active_object
         if obj is not None and obj.type == 'EMPTY':
             layout.prop(obj.voice_anim.nav, "is_target")
-
 
 class VOICEANIM_PT_navigation_grid(VoiceAnimPanel, bpy.types.Panel):
     bl_label = "Motion"
@@ -57,22 +70,18 @@ class VOICEANIM_PT_navigation_grid(VoiceAnimPanel, bpy.types.Panel):
     def draw(self, context):
         layout = self.layout
         layout.use_property_split = True
+        layout.use_property_decorate = False
         nav = context.scene.voice_anim.nav
-        col = layout.column(align=True)
-        col.prop(nav, "radius")
-        col.prop(nav, "clearance")
-        col = layout.column(align=True)
-        col.prop(nav, "walk_speed")
-        col.prop(nav, "run_speed")
-        col.prop(nav, "turn_rate")
-        layout.prop(nav, "heading_mode")
-        col = layout.column(align=True)
-        col.prop(nav, "max_step")
-        col.prop(nav, "max_slope")
-        layout.prop(nav, "obstacle_size")
-        layout.prop(nav, "use_clips")
-        layout.prop(nav, "time_budget_ms")
-
+        fit = Fit(context, "Motion")
+        # short labels; the full names and what they do are in the tooltips
+        for group in (("radius", "Radius"), ("clearance", "Clearance")), \
+                     (("walk_speed", None), ("run_speed", None), ("turn_rate", None)), \
+                     (("heading_mode", None),), (("max_step", None), ("max_slope", None)), \
+                     (("obstacle_size", "Cube Size"),), (("use_clips", None),), \
+                     (("time_budget_ms", "Budget"),):
+            col = layout.column(align=True)
+            for name, text in group:
+                fit.split_prop(col, nav, name, text=text)
 
 classes = (VOICEANIM_PT_navigation, VOICEANIM_PT_navigation_grid)
 register, unregister = bpy.utils.register_classes_factory(classes)

@@ -4,6 +4,7 @@ import json
 import bpy
 
 from .main import VoiceAnimPanel
+from .text import Fit
 
 
 def report_lines(nav) -> list[str]:
@@ -30,23 +31,24 @@ class VOICEANIM_PT_simulate(VoiceAnimPanel, bpy.types.Panel):
         layout = self.layout
         scene = context.scene
         nav = scene.voice_anim.nav
+        fit = Fit(context, "Simulate")
         row = layout.row(align=True)
         row.scale_y = 1.3
-        row.operator("voiceanim.simulate", text="Run Live", icon='PLAY')
-        row.operator("voiceanim.bake_simulation", text="Bake Frames", icon='REC')
+        fit.operator(row, "voiceanim.simulate", "Run Live", 'PLAY', of=2)
+        fit.operator(row, "voiceanim.bake_simulation", "Bake Frames", 'REC', of=2)
         row = layout.row(align=True)
         row.prop(scene, "frame_start", text="Start")
         row.prop(scene, "frame_end", text="End")
-        layout.operator("voiceanim.clear_baked", icon='TRASH')
+        fit.operator(layout, "voiceanim.clear_baked", "Clear Baked Keys", 'TRASH')
         queued = len(scene.voice_anim.commands.items)
         if queued:
-            layout.label(text=f"{queued} command(s) queued", icon='SORTTIME')
+            fit.label(layout, f"{queued} command(s) queued", icon='SORTTIME')
         if nav.last_report:
             box = layout.box()
-            box.label(text=nav.last_report[:120], icon='INFO')
+            inner = fit.box()
+            inner.label(box, nav.last_report, icon='INFO')
             for line in report_lines(nav):
-                box.label(text=line[:120])
-
+                inner.label(box, line)
 
 classes = (VOICEANIM_PT_simulate,)
 register, unregister = bpy.utils.register_classes_factory(classes)

@@ -10,7 +10,6 @@ key works through the modal key listener that Start Listening runs in Push to Ta
 from __future__ import annotations
 
 import json
-import textwrap
 
 import bpy
 from bpy.types import Panel, UIList
@@ -18,27 +17,35 @@ from bpy.types import Panel, UIList
 from ..operators.preferences import get_preferences
 from ..operators.voice.listening import controller, dependency_check
 from ..operators.voice.model_download import downloads
+from ..voice_anim.commands import describe
 from .main import VoiceAnimPanel
+from .text import Fit
 
 
 class VOICEANIM_UL_voice_history(UIList):
     """Recognized utterances and typed commands, newest first."""
 
     def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index):
-        icon = 'CHECKMARK' if item.accepted else 'X'
-        row = layout.row(align=True)
-        source = 'REC' if item.source == 'voice' else 'CONSOLE'
-        row.label(text=item.text, icon=source)
+        # text (what was said or typed), confidence; accepted or not is the icon at the end.
+        # What it did ("play dance; replaces go to the target") is below the list.
+        fit = Fit(context, "Voice").list_row(side_buttons=1)
+        split = layout.split(factor=1.0 - fit.unit / fit.width, align=True)
+        cells = [(item.text, 'REC' if item.source == 'voice' else 'CONSOLE', False)]
         if item.source == 'voice':
-            row.label(text=f"{item.confidence:.2f}")
-        if item.accepted and item.command:
-            try:
-                command = json.loads(item.command)
-                row.label(text=" ".join(str(v) for v in command.values()), icon=icon)
-            except ValueError:
-                row.label(text="", icon=icon)
-        else:
-            row.label(text=item.note or "", icon=icon)
+            cells.append((f"{item.confidence:.2f}", 'NONE', True))
+        fit.part_minus(1).columns(split, cells)
+        split.label(text="", icon='CHECKMARK' if item.accepted else 'X')
+
+
+def history_detail(item) -> str:
+    """What a history entry did: its command, and what it replaced; or why it was rejected."""
+    if not item.accepted:
+        return f"\u201c{item.text}\u201d: {item.note or 'rejected'}"
+    try:
+        did = describe(json.loads(item.command)) if item.command else "queued"
+    except ValueError:
+        did = "queued"
+    return f"\u201c{item.text}\u201d: {did}" + (f"; {item.note}" if item.note else "")
 
 
 # The Voice sub-panel (see the module docstring). A comment, not a docstring: Blender would
@@ -64,12 +71,12 @@ class VOICEANIM_PT_voice(VoiceAnimPanel, Panel):
         row.label(text=f"{prefs.engine.title()} · {prefs.language.lower()}")
         box.progress(factor=settings.input_level, type='BAR',
                      text=f"Input level {settings.input_level:.0%}")
+        fit = Fit(context, "Voice")
         if settings.last_text:
-            box.label(text=f"\u201c{settings.last_text}\u201d  ({settings.last_confidence:.2f})",
-                      icon='OUTLINER_DATA_SPEAKER')
+            fit.box().label(box, f"\u201c{settings.last_text}\u201d  "
+                            f"({settings.last_confidence:.2f})", icon='OUTLINER_DATA_SPEAKER')
         if settings.status:
-            for line in _wrap(settings.status):
-                box.label(text=line, icon='ERROR')
+            fit.box().label(box, settings.status, icon='ERROR')
 
         # -- start / stop --------------------------------------------------------------------
         row = layout.row(align=True)
@@ -85,7 +92,7 @@ class VOICEANIM_PT_voice(VoiceAnimPanel, Panel):
             col.prop(settings, "wav_path", text="")
             col.prop(settings, "wav_realtime")
         if prefs.mode == 'PUSH_TO_TALK':
-            col.label(text=f"Push to talk: hold {prefs.push_to_talk_key} or toggle Talk",
+            fit.label(col, f"Push to talk: hold {prefs.push_to_talk_key} or toggle Talk",
                       icon='INFO')
 
         # -- typed commands ------------------------------------------------------------------
@@ -98,6 +105,9 @@ class VOICEANIM_PT_voice(VoiceAnimPanel, Panel):
         row.template_list("VOICEANIM_UL_voice_history", "", settings, "history", settings,
                           "history_index", rows=4)
         row.operator("voiceanim.clear_voice_history", text="", icon='TRASH')
+        if 0 <= settings.history_index < len(settings.history):
+            fit.label(layout, history_detail(settings.history[settings.history_index]),
+                      icon='INFO')
 
         # -- model and dependencies ----------------------------------------------------------
         if downloads.running:
@@ -108,21 +118,17 @@ class VOICEANIM_PT_voice(VoiceAnimPanel, Panel):
         else:
             layout.operator("voiceanim.download_model", icon='IMPORT')
             if downloads.message:
-                for line in _wrap(downloads.message):
-                    layout.label(text=line, icon='ERROR' if downloads.failed else 'CHECKMARK')
+                fit.label(layout, downloads.message,
+                          icon='ERROR' if downloads.failed else 'CHECKMARK')
         problems = dependency_check.get(prefs)
         if problems:
             box = layout.box()
             header = box.row()
-            header.label(text="Voice input problems", icon='ERROR')
+            fit.box().part_minus(1).label(header, "Voice input problems", icon='ERROR',
+                                          wrap=False)
             header.operator("voiceanim.check_voice_dependencies", text="", icon='FILE_REFRESH')
             for problem in problems:
-                for line in _wrap(problem, 48):
-                    box.label(text=line)
-
-
-def _wrap(text: str, width: int = 48) -> list[str]:
-    return textwrap.wrap(text, width) or [""]
+                fit.box().label(box, problem)
 
 
 classes = (VOICEANIM_UL_voice_history, VOICEANIM_PT_voice)

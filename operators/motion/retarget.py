@@ -46,7 +46,7 @@ from .clip_io import (
 # Re-exported: bench/bench_retarget_speed.py imports these from here.
 from .clip_io import pose_channels as pose_channels
 from .clip_io import write_result_action as write_result_action
-from .props import RetargetDefaults
+from .props import RetargetDefaults, preset_items
 
 
 # --------------------------------------------------------------------------- mapping table
@@ -82,6 +82,8 @@ def fill_mapping_table(settings, mapping, source_label: str = "") -> None:
     for row in settings.mapping_items:
         row.source = mapping.joints.get(row.target, "")
     settings.mapping_preset_used = mapping.preset
+    if mapping.preset in {item[0] for item in preset_items(settings, None)}:
+        settings.preset = mapping.preset   # the menu shows the convention that was recognised
     settings["mapping_tails_json"] = json.dumps(mapping.tails or {})
     if source_label:
         settings.mapping_source = source_label
@@ -268,9 +270,13 @@ class VOICEANIM_OT_retarget_armature(_RetargetOptionsMixin, Operator):
 
     @classmethod
     def poll(cls, context):
-        return any(o.type == 'ARMATURE' and not is_character(o) for o in context.selected_objects) \
-            or (context.active_object is not None and context.active_object.type == 'ARMATURE'
-                and not is_character(context.active_object))
+        if any(o.type == 'ARMATURE' and not is_character(o) for o in context.selected_objects) \
+                or (context.active_object is not None and context.active_object.type == 'ARMATURE'
+                    and not is_character(context.active_object)):
+            return True
+        cls.poll_message_set("Select the armature to read (imported with File > Import BVH or "
+                             "FBX, or keyed by hand), not a Voice Anim character")
+        return False
 
     def invoke(self, context, event):
         self.defaults_from_scene(context)

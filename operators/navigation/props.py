@@ -34,12 +34,22 @@ def _overlay_update(self, context):
     overlay.sync(self.show_overlay)
 
 
+def _is_character_get(self):
+    """The flag in effect: ticked by hand, or a character made by Add Voice Anim Character."""
+    rig = getattr(self.id_data.voice_anim, "rig", None)
+    return bool(self.get("is_character", False)) or bool(rig is not None and rig.is_character)
+
+
+def _is_character_set(self, value):
+    self["is_character"] = bool(value)
+
+
 class NavObjectSettings(PropertyGroup):
     is_character: BoolProperty(
         name="Navigating Character",
-        description="Let the navigation simulation drive this object (armature or empty); "
-                    "characters made by Add Voice Anim Character are found without this flag",
-        default=False)
+        description="Let the navigation simulation drive this object (armature or empty). "
+                    "Always on for characters made by Add Voice Anim Character",
+        default=False, get=_is_character_get, set=_is_character_set)
     is_target: BoolProperty(
         name="Navigation Target",
         description="Use this empty as a named goal, even outside the Voice Anim Targets "
@@ -175,7 +185,8 @@ class NavSceneSettings(PropertyGroup):
     obstacles_collection: PointerProperty(
         type=bpy.types.Collection, name="Obstacles",
         description="Every object in this collection (and its children) blocks the characters; "
-                    "empty: the \"Voice Anim Obstacles\" collection, made when needed")
+                    "empty: the \"Voice Anim Obstacles\" collection (shown below the field), made when "
+                    "needed")
     targets_collection: PointerProperty(
         type=bpy.types.Collection, name="Targets",
         description="Objects in this collection are places to go (\"go to <name>\"; the one "

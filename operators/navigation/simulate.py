@@ -21,10 +21,35 @@ from bpy.props import BoolProperty, IntProperty
 
 from ...voice_anim.errors import VoiceAnimError
 from . import overlay, scene_io
-from .clips import CLIP_RATE_PROP, TRACK_CLIPS
+from .clips import CLIP_RATE_PROP, IN_PLACE_PROP, TRACK_CLIPS
 from .clips import clip_keyword as clip_keyword  # re-exported for older callers; use clips.clip_keyword
 from .obstacles import delete_spawned
 from .session import NAVIGATION_PROP, TRACK_BEFORE, SimulationSession
+
+#: on the clip actions a run made (built-in library clips it loaded, their in-place copies):
+#: Clear Baked Keys removes them again when nothing else uses them
+MADE_BY_RUN_PROP = "voice_anim_made_by_run"
+
+
+def tag_run_actions(before: set[str]) -> None:
+    """Tag the clip actions that appeared since ``before`` (action names) as made by a run."""
+    for action in bpy.data.actions:
+        if action.name not in before and (action.get(IN_PLACE_PROP)
+                                           or action.get("voice_anim_library")):
+            action[MADE_BY_RUN_PROP] = True
+
+
+def remove_run_actions() -> int:
+    """Remove the clip actions runs made that nothing uses any more (in-place copies first:
+    their fake user is theirs); the number removed."""
+    removed = 0
+    for in_place in (True, False):
+        for action in [a for a in bpy.data.actions if a.get(MADE_BY_RUN_PROP)
+                       and bool(a.get(IN_PLACE_PROP)) == in_place]:
+            if action.users - int(action.use_fake_user) == 0:
+                bpy.data.actions.remove(action)
+                removed += 1
+    return removed
 
 
 def _report_messages(operator, session) -> None:
@@ -59,6 +84,7 @@ class VOICEANIM_OT_bake_simulation(bpy.types.Operator):
                                    "Character, or tick Navigating Character on an armature/empty")
             return {'CANCELLED'}
         session = SimulationSession(scene, live=False)
+        before = {a.name for a in bpy.data.actions}
         wm = context.window_manager
         wm.progress_begin(start, end + 1)   # the status-bar progress (a no-op headless)
         try:
@@ -68,6 +94,7 @@ class VOICEANIM_OT_bake_simulation(bpy.types.Operator):
                 session.step_frame(context, frame)
                 wm.progress_update(frame)
             summary = session.finish()
+            tag_run_actions(before)
         except VoiceAnimError as err:
             session.restore()
             self.report({'ERROR'}, f"Bake Simulation: {err}")
@@ -97,6 +124,7 @@ class VOICEANIM_OT_simulate(bpy.types.Operator):
 
     _timer = None
     _session = None
+    _actions_before: set[str] = set()
 
     @classmethod
     def poll(cls, context):
@@ -115,6 +143,7 @@ class VOICEANIM_OT_simulate(bpy.types.Operator):
                                    "Character, or tick Navigating Character on an armature/empty")
             return {'CANCELLED'}
         self._session = SimulationSession(scene, live=True)
+        self._actions_before = {a.name for a in bpy.data.actions}
         try:
             self._session.begin(context)
         except VoiceAnimError as err:
@@ -163,6 +192,7 @@ class VOICEANIM_OT_simulate(bpy.types.Operator):
         if context.screen.is_animation_playing:
             bpy.ops.screen.animation_cancel(restore_frame=False)
         summary = self._session.finish()
+        tag_run_actions(self._actions_before)
         self.report({'INFO'}, summary)
         return {'FINISHED'}
 
@@ -232,7 +262,8 @@ def clear_baked(obj) -> bool:
 
 class VOICEANIM_OT_clear_baked(bpy.types.Operator):
     """Remove the keys and clip strips of the last Simulate or Bake run from the characters
-    (their earlier actions come back) and the obstacles that commands added during the run"""
+    (their earlier actions come back), the obstacles that commands added during the run, and the
+    built-in clips the runs loaded that nothing else uses"""
 
     bl_idname = "voiceanim.clear_baked"
     bl_label = "Clear Baked Keys"
@@ -251,6 +282,7 @@ class VOICEANIM_OT_clear_baked(bpy.types.Operator):
         if self.only_selected:
             chars = [o for o in chars if o.select_get()]
         count = sum(clear_baked(obj) for obj in chars)
+        clips = remove_run_actions() if not self.only_selected else 0
         removed = 0
         if self.remove_spawned and not self.only_selected:
             for obj in list(scene_io.obstacle_objects(scene)):
@@ -261,7 +293,9 @@ class VOICEANIM_OT_clear_baked(bpy.types.Operator):
         if count and not self.only_selected:
             settings.last_report, settings.run_report = "", ""
         self.report({'INFO'}, f"cleared the baked keys of {count} character(s)"
-                              + (f", removed {removed} added obstacle(s)" if removed else ""))
+                              + (f", removed {removed} added obstacle(s)" if removed else "")
+                              + (f", removed {clips} clip action(s) the runs loaded" if clips
+                                 else ""))
         return {'FINISHED'}
 
 

@@ -6,6 +6,8 @@ level, the last recognized text and its confidence, and a short history. Engine,
 folder and device are per-user, so they live in the add-on preferences instead
 (``operators/preferences.py``).
 """
+import json
+
 import bpy
 from bpy.props import BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 from bpy.types import PropertyGroup
@@ -69,6 +71,8 @@ class VoiceSceneSettings(PropertyGroup):
 def add_history(settings, text: str, confidence: float, command_json: str, source: str,
                 accepted: bool, note: str = "") -> None:
     """Prepend an entry to ``settings.history`` and drop the oldest beyond HISTORY_LIMIT."""
+    if accepted and not note:
+        note = _replaces_note(settings, command_json)
     item = settings.history.add()
     item.text = text
     item.confidence = max(0.0, min(1.0, float(confidence)))
@@ -80,6 +84,20 @@ def add_history(settings, text: str, confidence: float, command_json: str, sourc
     while len(settings.history) > HISTORY_LIMIT:
         settings.history.remove(len(settings.history) - 1)
     settings.history_index = 0
+
+
+def _replaces_note(settings, command_json: str) -> str:
+    """"replaces go to the target" when the command just queued (the queue's last item, the
+    same command) replaced an earlier one (``command_queue.push_command``); else ""."""
+    queue = getattr(getattr(settings.id_data, "voice_anim", None), "commands", None)
+    if queue is None or not len(queue.items) or not command_json:
+        return ""
+    last = queue.items[-1]
+    try:
+        same = json.loads(last.payload) == json.loads(command_json)
+    except ValueError:
+        return ""
+    return f"replaces {last.replaces}" if same and last.replaces else ""
 
 
 classes = (VoiceHistoryItem, VoiceSceneSettings)

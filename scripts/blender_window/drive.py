@@ -24,6 +24,8 @@ Checks, in order (each one recorded with its time; later checks go on after a fa
 * ``sidebar_tour_1x``, ``sidebar_tour_1.5x``: screenshots of the whole tab, page by page
   (simulated wheel scrolling), at UI scale 1 and 1.5, with the DEFAULT_CLOSED sub-panels
   registered open (``--no-expand`` leaves them closed);
+* ``labels_fit_1x``, ``labels_fit_1.5x``: every text the panels drew during that tour fits its
+  column (``fit_check.py``: panels/text.py records text, column width, blf width);
 * ``alsa_microphone`` (with ``--voice``): sounddevice reads the recording's exact samples from
   ALSA's default capture device;
 * ``voice`` (with ``--voice``): Start Listening on the default microphone (an ALSA ``file``
@@ -41,6 +43,7 @@ passed or failed as expected, else 1.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import subprocess
@@ -49,6 +52,11 @@ import time
 import traceback
 
 import bpy
+
+_SPEC = importlib.util.spec_from_file_location(
+    "fit_check", os.path.join(os.path.dirname(os.path.abspath(__file__)), "fit_check.py"))
+fit_check = importlib.util.module_from_spec(_SPEC)
+_SPEC.loader.exec_module(fit_check)
 
 EXT = "bl_ext.user_default.voice_anim"
 TAB = "Voice Anim"
@@ -434,7 +442,6 @@ def _live_run(name, end_key, frames, mid_run):
     expect(result == {'RUNNING_MODAL'}, f"Run Live returned {result}")
     started = time.perf_counter()
     yield 0.2
-    expect(bpy.context.screen is None or True, "")
     playing = any(s.is_animation_playing for s in bpy.data.screens)
     expect(playing, "the timeline is not playing after Run Live")
     first = scene.frame_current
@@ -621,10 +628,15 @@ def _sidebar():
 
 
 def check_sidebar_tour(scale):
-    """Screenshots of the whole Voice Anim tab, page by page (wheel scrolling), at a UI scale."""
+    """Screenshots of the whole Voice Anim tab, page by page (wheel scrolling), at a UI scale,
+    stitched into one picture; every text the panels drew is recorded for check_labels_fit."""
     def gen():
         prefs = bpy.context.preferences
+        if scale == 1.0:
+            _tour_scene()
         prefs.view.ui_scale = scale
+        text = ext("panels.text")
+        text.start_recording()
         redraw()
         yield 1.5
         win, _area, _r = view3d()
@@ -638,11 +650,14 @@ def check_sidebar_tour(scale):
         for _ in range(40):
             win.event_simulate(type='WHEELUPMOUSE', value='PRESS', x=x, y=y)
         yield 0.8
-        pages = 0
+        pages, shots = 0, []
         top = lambda: ui.view2d.region_to_view(0, ui.height)[1]   # noqa: E731
+        first = top()
         while pages < 12:
             pages += 1
-            screenshot(f"sidebar_{scale:g}x_page{pages}")
+            redraw()
+            yield 0.6   # the last wheel step drawn before the picture (the stitch needs it)
+            shots.append((screenshot(f"sidebar_{scale:g}x_page{pages}"), first - top()))
             start = top()
             moved = 0.0
             for _ in range(30):   # scroll about 80 % of a page
@@ -654,13 +669,44 @@ def check_sidebar_tour(scale):
             if moved < 1.0:
                 break   # at the bottom
         width = ui.width
+        RESULT.setdefault("labels", {})[f"{scale:g}x"] = text.stop_recording()
+        tabs = int(24 * scale)   # the tab strip on the right edge stays out of the picture
+        box = (ui.x, window().height - ui.y - ui.height, ui.width - tabs, ui.height)
+        error = fit_check.stitch(shots, box, os.path.join(ARGS.out, f"sidebar_{scale:g}x.png"))
         for _ in range(40):
             win.event_simulate(type='WHEELUPMOUSE', value='PRESS', x=x, y=y)
         yield 0.8   # handled while x is still over the sidebar (it narrows at scale 1)
         prefs.view.ui_scale = 1.0
         redraw()
         yield 0.8
-        return f"{pages} page(s), sidebar {width} px wide at {scale:g}x"
+        return (f"{pages} page(s), sidebar {width} px wide at {scale:g}x; stitched "
+                f"sidebar_{scale:g}x.png" + (f" FAILED: {error}" if error else ""))
+    return gen
+
+
+def _tour_scene():
+    """What the tour shows besides the run: a character active (its boxes), the mapping table
+    and a clip with no keyword (Auto Map and Import of the staged CMU file)."""
+    hero = characters()[0]
+    hero.select_set(True)
+    bpy.context.view_layer.objects.active = hero
+    found = sorted(f for f in os.listdir("/va/mocap") if f.endswith(".bvh"))[:1] \
+        if os.path.isdir("/va/mocap") else []
+    for path in (os.path.join("/va/mocap", f) for f in found):
+        bpy.context.scene.voice_anim.retarget.source_file = path
+        op("voiceanim.mapping_auto")
+        op("voiceanim.import_bvh", filepath=path)
+
+
+def check_labels_fit(scale):
+    """Every text the panels drew during the tour at ``scale`` fits its column (blf widths)."""
+    def gen():
+        yield 0.0
+        records = RESULT.get("labels", {}).get(f"{scale:g}x")
+        expect(records, f"no texts recorded at {scale:g}x (the tour failed?)")
+        result = fit_check.verdict(records)
+        expect(not result["truncated"], fit_check.describe(result))
+        return fit_check.describe(result)
     return gen
 
 
@@ -705,6 +751,7 @@ def steps():
     if tab:
         for scale in (1.0, 1.5):
             yield from run_check(f"sidebar_tour_{scale:g}x", check_sidebar_tour(scale))
+            yield from run_check(f"labels_fit_{scale:g}x", check_labels_fit(scale))
     if ARGS.voice:
         yield from run_check("alsa_microphone", check_alsa_microphone)
         yield from run_check("voice", check_voice, xfail=_voice_xfail)

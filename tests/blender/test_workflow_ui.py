@@ -283,3 +283,148 @@ def test_report_core_box_distance_and_arrivals():
                               "    closest: 3.00 m from b, 0.50 m from obstacle late"]
     assert json.loads(json.dumps(ra.to_dict()))["commands"] == [{"frame": 1,
                                                                  "command": {"action": "walk"}}]
+
+
+# -- the sidebar's text fits (issue 17) --------------------------------------------------------
+def test_wrap_and_columns_follow_the_measured_width(addon):
+    text = _mod(addon, "panels.text")
+    measure = lambda s: 6.0 * len(s)   # noqa: E731 - a fixed-pitch font, 6 px a character
+    lines = text.wrap_text("pocketsphinx is not installed: pick the vosk engine", 120, measure)
+    assert all(measure(line) <= 120 for line in lines) and len(lines) == 3
+    assert " ".join(lines) == "pocketsphinx is not installed: pick the vosk engine"
+    long_word = text.wrap_text("Trunk_Upper_Left_Shoulder", 60, measure)
+    assert "".join(long_word) == "Trunk_Upper_Left_Shoulder"
+    assert all(measure(line) <= 60 for line in long_word)
+    assert text.wrap_text("", 50, measure) == [""]
+    # wider: fewer lines (the width decides, not a character count)
+    assert len(text.wrap_text("a b c d e f g h", 200, measure)) == 1
+    # optional cells give way, last first; the rest share the width in proportion
+    assert text.column_widths([50, 30, 40], [False, True, True], 200) == [
+        pytest.approx(200 * 50 / 120), pytest.approx(200 * 30 / 120), pytest.approx(200 * 40 / 120)]
+    widths = text.column_widths([50, 30, 40], [False, True, True], 90)
+    assert widths[2] is None and widths[1] is not None and sum(w for w in widths if w) <= 90
+    assert text.column_widths([50, 30, 40], [False, True, True], 40)[1:] == [None, None]
+
+
+def _draw_everything(bpy, addon):
+    """Every sub-panel and every list row drawn once into a CheckingLayout."""
+    scene = bpy.context.scene
+    panels = [getattr(bpy.types, n) for n in dir(bpy.types) if n.startswith("VOICEANIM_PT_")]
+    for active in (None, *_mod(addon, "operators.navigation.scene_io").characters(scene)[:1]):
+        bpy.context.view_layer.objects.active = active
+        for panel in panels:
+            draw(bpy, panel)
+    settings = scene.voice_anim
+    chars = _mod(addon, "operators.navigation.scene_io").characters(scene)
+    for ul, data, prop in ((bpy.types.VOICEANIM_UL_characters, scene, "objects"),
+                           (bpy.types.VOICEANIM_UL_clips, bpy.data, "actions")):
+        ul.filter_items(UL_SELF, bpy.context, data, prop)   # as Blender does before the rows
+    rows = [(bpy.types.VOICEANIM_UL_characters, scene, o) for o in chars] + \
+        [(bpy.types.VOICEANIM_UL_clips, bpy.data, a) for a in bpy.data.actions
+         if _mod(addon, "panels.motion_library").is_clip(a)] + \
+        [(bpy.types.VOICEANIM_UL_mapping, settings.retarget, r)
+         for r in settings.retarget.mapping_items] + \
+        [(bpy.types.VOICEANIM_UL_voice_history, settings.voice, h) for h in settings.voice.history]
+    for ul, data, item in rows:
+        ul.draw_item(None, bpy.context, CheckingLayout(bpy, []), data, item, 'NONE', data, "x", 0)
+
+
+def test_every_text_fits_at_the_default_width_and_at_1_5x(blender, addon, mocap, monkeypatch):
+    bpy = blender
+    text = _mod(addon, "panels.text")
+    scene, chars = _scene_with_characters(bpy, 3)
+    make_target(bpy, "Target", (2.0, 2.0))
+    scene.voice_anim.retarget.source_file = str(mocap / "cmu" / "09_01.bvh")
+    assert bpy.ops.voiceanim.mapping_auto() == {'FINISHED'}
+    bpy.ops.voiceanim.import_bvh(filepath=str(mocap / "cmu" / "09_01.bvh"))
+    for typed in ("select all", "go to the target", "walk"):
+        bpy.ops.voiceanim.send_text_command(text=typed)
+    scene.voice_anim.voice.status = ("pocketsphinx is not installed: pick the Vosk engine in the "
+                                     "add-on preferences, or install the extension's wheels")
+    scene.frame_start, scene.frame_end = 1, 10
+    assert bpy.ops.voiceanim.bake_simulation() == {'FINISHED'}
+    for scale in (1.0, 1.5):
+        monkeypatch.setattr(text, "ui_scale", lambda context, s=scale: s)
+        text.start_recording()
+        _draw_everything(bpy, addon)
+        records = text.stop_recording()
+        kinds = {r["kind"] for r in records}
+        assert {"label", "cell", "field", "button", "split label"} <= kinds, kinds
+        assert len(records) > 60
+        wide = [r for r in records if r["measured"] > r["available"]]
+        assert not wide, f"{scale}x: {wide[:5]}"
+    # the problem text wraps into lines (the old 48-character wrap overflowed the box)
+    text.start_recording()
+    draw(bpy, bpy.types.VOICEANIM_PT_voice)
+    status = [r["text"] for r in text.stop_recording() if r["panel"] == "Voice"
+              and r["text"].split()[0] in {"pocketsphinx", "add-on", "in", "or", "engine"}]
+    assert status and max(len(s) for s in status) < 60
+
+
+def test_fields_show_the_values_in_effect(blender, addon, mocap):
+    bpy = blender
+    scene, chars = _scene_with_characters(bpy, 1)
+    # a character made by Add Voice Anim Character navigates: its flag shows it
+    assert chars[0].voice_anim.nav.is_character
+    # the empty collection fields say which collection is used instead
+    assert bpy.ops.voiceanim.add_obstacle(size=0.5) == {'FINISHED'}
+    labels = [t for kind, t in draw(bpy, bpy.types.VOICEANIM_PT_navigation) if kind == "label"]
+    assert "Using \u201cVoice Anim Obstacles\u201d" in labels
+    assert any(t.startswith("Using \u201cVoice Anim Targets\u201d") for t in labels)
+    # Auto Map on a CMU file: the preset menu shows the convention it recognised
+    settings = scene.voice_anim.retarget
+    settings.source_file = str(mocap / "cmu" / "09_01.bvh")
+    assert bpy.ops.voiceanim.mapping_auto() == {'FINISHED'}
+    assert settings.mapping_preset_used == "cmu" and settings.preset == "cmu"
+    # a clip with no keyword: a hint in the field instead of a bare "?"
+    assert bpy.ops.voiceanim.import_bvh(filepath=str(mocap / "cmu" / "09_01.bvh")) == {'FINISHED'}
+    log = []
+    bpy.types.VOICEANIM_UL_clips.draw_item(None, bpy.context, CheckingLayout(bpy, log), bpy.data,
+                                           bpy.data.actions["09_01"], 'NONE', settings, "x", 0)
+    assert ("label", "09_01") in log and ("prop", "keyword") in log
+
+
+def test_history_says_what_a_command_replaces(blender, addon):
+    bpy = blender
+    scene, chars = _scene_with_characters(bpy, 1)
+    scene.voice_anim.commands.items.clear()
+    for typed in ("select all", "go to the target", "turn left", "walk"):
+        assert bpy.ops.voiceanim.send_text_command(text=typed) == {'FINISHED'}
+    history = scene.voice_anim.voice.history
+    assert history[0].text == "walk" and history[0].note == "replaces go to the target"
+    assert history[1].note == "" and history[2].note == ""     # turn adds; go_to after select
+    detail = _mod(addon, "panels.voice").history_detail(history[0])
+    assert detail == "\u201cwalk\u201d: walk; replaces go to the target"
+
+
+def test_clear_baked_keys_removes_the_clips_the_bake_loaded(blender, addon):
+    bpy = blender
+    queue = _mod(addon, "operators.command_queue")
+    scene, chars = _scene_with_characters(bpy, 1)
+    for a in list(bpy.data.actions):
+        bpy.data.actions.remove(a)
+    make_target(bpy, "Target", (3.0, -4.0))
+    scene.frame_start, scene.frame_end = 1, 40
+    queue.push_command(scene, {"action": "go_to", "target": "target"}, frame=1)
+    assert bpy.ops.voiceanim.bake_simulation() == {'FINISHED'}
+    made = [a.name for a in bpy.data.actions if a.get("voice_anim_made_by_run")]
+    assert any(bpy.data.actions[n].get("voice_anim_library") for n in made), made
+    assert bpy.ops.voiceanim.clear_baked() == {'FINISHED'}
+    assert not [a.name for a in bpy.data.actions if a.get("voice_anim_made_by_run")]
+    assert not [a.name for a in bpy.data.actions if a.get("voice_anim_library")]
+    # clips loaded by the user (Load Built-in Clips) before a run stay
+    bpy.context.view_layer.objects.active = chars[0]
+    assert bpy.ops.voiceanim.load_library() == {'FINISHED'}
+    loaded = {a.name for a in bpy.data.actions if a.get("voice_anim_library")}
+    queue.push_command(scene, {"action": "go_to", "target": "target"}, frame=1)
+    assert bpy.ops.voiceanim.bake_simulation() == {'FINISHED'}
+    assert bpy.ops.voiceanim.clear_baked() == {'FINISHED'}
+    assert {a.name for a in bpy.data.actions if a.get("voice_anim_library")} == loaded
+
+
+def test_a_greyed_retarget_button_says_why(blender, addon):
+    bpy = blender
+    _scene_with_characters(bpy, 1)      # only a Voice Anim character is selected
+    assert not bpy.ops.voiceanim.retarget_armature.poll()
+    with pytest.raises(RuntimeError, match="Select the armature to read"):
+        bpy.ops.voiceanim.retarget_armature()

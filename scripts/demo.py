@@ -1,6 +1,10 @@
 """``./run demo``: the main job, end to end, headless.
 
-    ./run demo [--script FILE.json] [--out DIR] [--renders N]
+    ./run demo [--script FILE.json] [--out DIR] [--renders N] [--debug]
+
+Errors are one line (file and line for a script problem), exit 2 for a bad script, 1 for a
+failed run, 130 for Ctrl-C / SIGTERM (the temporary folder is removed); ``--debug`` shows
+tracebacks.
 
 1. Reads and checks the script (``demo/script.json`` unless ``--script``): the scene and what
    is said to it at which frame. A bad script stops here with the file and line at fault.
@@ -27,6 +31,7 @@ import shutil
 import sys
 import tempfile
 import time
+import traceback
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -90,9 +95,29 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default=str(OUT), help="output folder (replaced at the end)")
     parser.add_argument("--renders", type=int, default=75,
                         help="preview frames to render (0: no renders)")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks of unexpected errors")
     args = parser.parse_args(argv)
 
     # The add-on's core from the checkout (sys.path above); imported once the arguments parse.
+    from voice_anim.errors import one_line, stop_signals
+
+    try:
+        with stop_signals():
+            return _main(args)
+    except KeyboardInterrupt:
+        print(f"demo: interrupted; nothing written, {Path(args.out).resolve()} is as it was",
+              file=sys.stderr)
+        return 130
+    except Exception as err:  # the boundary: one line, a traceback only with --debug
+        if args.debug:
+            traceback.print_exc()
+        print(f"demo: error: {one_line(err)}\ndemo: nothing written; "
+              f"{Path(args.out).resolve()} is as it was", file=sys.stderr)
+        return 1
+
+
+def _main(args) -> int:
+    """Check the script, run it in a temporary folder, move the results into place."""
     from voice_anim.errors import VoiceAnimError
     from voice_anim.motion import library
     from voice_anim.scenario import load_script
@@ -119,7 +144,8 @@ def main(argv=None) -> int:
         shutil.rmtree(work, ignore_errors=True)
         # the installed add-on's errors are its own classes (bl_ext...errors), not this tree's
         if any(k.__name__ == "VoiceAnimError" for k in type(err).__mro__):
-            print(f"demo: {err}\ndemo: nothing written; {out} is as it was", file=sys.stderr)
+            print(f"demo: {' '.join(str(err).split())}\ndemo: nothing written; {out} is as it "
+                  "was", file=sys.stderr)
             return 1
         raise
     log("summary:")

@@ -40,7 +40,16 @@ from pathlib import Path
 
 from .commands import validate_command
 from .errors import VoiceAnimError
+from .limits import (
+    MAX_SCRIPT_BYTES,
+    MAX_SCRIPT_CHARACTERS,
+    MAX_SCRIPT_COMMANDS,
+    MAX_SCRIPT_DEPTH,
+    MAX_SCRIPT_OBJECTS,
+    check,
+)
 from .voice.grammar import load_grammar
+from .voice.sources import wav_problem
 
 __all__ = ["ScriptError", "DemoScript", "ScriptCommand", "Placed", "Box", "Ramp",
            "load_script", "parse_script"]
@@ -259,8 +268,12 @@ def parse_script(text: str, path: str = "<script>", *, grammar=None, clips=(),
     are extra clip keywords it accepts; with ``check_files`` off, WAV and model paths are not
     looked at. Raises :class:`ScriptError` naming ``path`` and the line of the first problem.
     """
+    check("script size (characters)", len(text), MAX_SCRIPT_BYTES, ScriptError, path=path)
+    _check_nesting(text, path)
     try:
         json.loads(text)
+    except RecursionError:
+        raise ScriptError(f"nested deeper than {MAX_SCRIPT_DEPTH} levels", path) from None
     except ValueError as err:
         line = getattr(err, "lineno", None)
         raise ScriptError(f"not valid JSON: {getattr(err, 'msg', err)} "
@@ -277,6 +290,25 @@ def parse_script(text: str, path: str = "<script>", *, grammar=None, clips=(),
         grammar = load_grammar(script.language)
     _check_commands(c, top, script, base, grammar, clips, check_files)
     return script
+
+
+_STRING = re.compile(r'"(?:[^"\\]|\\.)*"')
+
+
+def _check_nesting(text: str, path: str) -> None:
+    """ScriptError, with the line, when brackets nest deeper than MAX_SCRIPT_DEPTH (checked in
+    one pass before parsing, so deep input never reaches a recursive parser)."""
+    depth = 0
+    bare = _STRING.sub(lambda m: " " * (m.end() - m.start()) if "\n" not in m.group()
+                       else m.group(), text)
+    for i, ch in enumerate(bare):
+        if ch in "[{":
+            depth += 1
+            if depth > MAX_SCRIPT_DEPTH:
+                raise ScriptError(f"nesting depth = {depth} is over the limit of "
+                                  f"{MAX_SCRIPT_DEPTH}", path, text.count("\n", 0, i) + 1)
+        elif ch in "]}":
+            depth -= 1
 
 
 def _check_settings(c: _Checker, top, script: DemoScript, base: Path, check_files: bool) -> None:
@@ -337,6 +369,10 @@ def _check_placed(c: _Checker, top, script: DemoScript, key: str, kind: str,
     """The items of one list of named objects on the ground (obstacles are :class:`Box` es)."""
     is_box = kind == "obstacle"
     arr = c.array(top, key)
+    bound = MAX_SCRIPT_CHARACTERS if kind == "character" else MAX_SCRIPT_OBJECTS
+    check(f"number of {key}", len(arr) + (0 if kind == "character" else
+                                          len(script.targets) + len(script.obstacles)),
+          bound, ScriptError, path=c.path, line=top.key_lines.get(key, 1))
     half = script.ground_size / 2.0
     out = []
     for item, line in zip(arr, arr.item_lines, strict=True):
@@ -367,6 +403,8 @@ def _check_commands(c: _Checker, top, script: DemoScript, base: Path, grammar, c
     """``"commands"``: each at a frame in range, with one source, naming what the scene has."""
     names = script.names()
     arr = c.array(top, "commands")
+    check("number of commands", len(arr), MAX_SCRIPT_COMMANDS, ScriptError, path=c.path,
+          line=top.key_lines.get("commands", 1))
     for item, line in zip(arr, arr.item_lines, strict=True):
         c.keys(item, COMMAND_KEYS, "a command", line)
         if "frame" not in item:
@@ -426,10 +464,11 @@ def _wav_problem(path: Path) -> str:
                 return (f"needs 16-bit PCM audio with some samples (has {8 * w.getsampwidth()}-bit, "
                         f"{w.getnframes()} frames); convert it with `sox {path} -r 16000 -c 1 "
                         f"-b 16 out.wav`")
-    except (wave.Error, EOFError, OSError) as err:
+    except (wave.Error, EOFError, OSError, ValueError, OverflowError, RuntimeError) as err:
         return (f"not a readable PCM WAV file ({err}); convert it with "
                 f"`sox {path} -r 16000 -c 1 -b 16 out.wav`")
-    return ""
+    problem = wav_problem(path)  # reads the samples as the run will (rate, truncation, length)
+    return problem.removeprefix(f"{path}: ")
 
 
 def _check_refs(c: _Checker, script: DemoScript, cmd: ScriptCommand, item) -> None:
@@ -456,9 +495,15 @@ def load_script(path, **kwargs) -> DemoScript:
     """Read and check a script file (see :func:`parse_script`)."""
     p = Path(path)
     try:
+        if p.stat().st_size > MAX_SCRIPT_BYTES:
+            check("script size (bytes)", p.stat().st_size, MAX_SCRIPT_BYTES, ScriptError, path=str(p))
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ScriptError("script file not found", str(p)) from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise ScriptError(f"cannot read the script: {err}", str(p)) from None
+    except UnicodeDecodeError as err:
+        hint = (" (it is UTF-16 text: save it as UTF-8)"
+                if p.read_bytes()[:2] in (b"\xff\xfe", b"\xfe\xff") else "; save it as UTF-8")
+        raise ScriptError(f"cannot read the script: {err}{hint}", str(p)) from None
+    except OSError as err:
+        raise ScriptError(f"cannot read the script: {err.strerror or err}", str(p)) from None
     return parse_script(text, str(p), **kwargs)

@@ -41,7 +41,7 @@ import sys
 import threading
 import time
 
-from ..errors import VoiceAnimError
+from ..errors import VoiceAnimError, one_line
 from ..voice import speech
 from ..voice.grammar import load_grammar
 
@@ -223,6 +223,12 @@ def main(argv: list[str] | None = None) -> int:
     except (VoiceAnimError, OSError) as err:
         out.emit("error", message=str(err), fatal=True)
         return 2
+    except KeyboardInterrupt:
+        out.emit("end", reason="interrupted")
+        return 0
+    except Exception as err:  # noqa: BLE001 - the boundary: one event, never a traceback
+        out.emit("error", message=one_line(err), fatal=True)
+        return 2
     if control.stop.is_set():  # stdin closed while the model loaded
         listener.stop()
         out.emit("end", reason=control.reason)
@@ -231,4 +237,13 @@ def main(argv: list[str] | None = None) -> int:
     out.emit("ready", pid=os.getpid(), engine=listener.recognizer.engine.engine, lang=args.lang,
              mode=args.mode, missing_words=listener.recognizer.missing_words,
              start_wall=getattr(listener.source, "start_wall", 0.0) or time.monotonic())
-    return pump(listener, control, out)
+    try:
+        return pump(listener, control, out)
+    except KeyboardInterrupt:
+        listener.stop()
+        out.emit("end", reason="interrupted")
+        return 0
+    except Exception as err:  # noqa: BLE001 - the boundary: one event, never a traceback
+        listener.stop()
+        out.emit("error", message=one_line(err), fatal=False)
+        return 1

@@ -31,6 +31,7 @@ Additions beyond the shared API:
 """
 from __future__ import annotations
 
+import os
 import re
 import warnings as _warnings
 from pathlib import Path
@@ -38,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import BVHError
+from ..limits import MAX_BVH_BYTES, MAX_DEPTH, MAX_FPS, MAX_FRAME_TIME, MAX_FRAMES, MAX_JOINTS, check
 from . import rotations as rot
 
 # the writer's API, re-exported (_format_rows too: tests/core/test_bvh.py reads it as bvh._format_rows)
@@ -64,20 +66,114 @@ def _decode(raw: bytes) -> str:
 
 
 def read_bvh(path_or_text, *, path: str | None = None) -> Motion:
-    """Parse a BVH file (path) or BVH text. Raises BVHError(message, path, line)."""
+    """Parse a BVH file (path) or BVH text. Raises BVHError(message, path, line).
+
+    A file is read as bytes and its MOTION block parsed in chunks straight into one float64
+    array (memory about twice the file size); files over :data:`~voice_anim.limits.MAX_BVH_BYTES`
+    are refused before they are read."""
     if isinstance(path_or_text, (bytes, bytearray)):
-        text = _decode(bytes(path_or_text))
-    elif isinstance(path_or_text, Path) or (isinstance(path_or_text, str) and "\n" not in path_or_text
-                                            and not path_or_text.lstrip().upper().startswith("HIERARCHY")):
+        return _parse_bytes(bytes(path_or_text), path)
+    if isinstance(path_or_text, Path) or (isinstance(path_or_text, str) and "\n" not in path_or_text
+                                          and not path_or_text.lstrip().upper().startswith("HIERARCHY")):
         path = str(path_or_text)
         try:
+            size = os.stat(path).st_size
+            check("file size (bytes)", size, MAX_BVH_BYTES, BVHError, path=path,
+                  hint="split the take into shorter files")
             with open(path, "rb") as fh:
-                text = _decode(fh.read())
+                raw = fh.read()
+        except IsADirectoryError:
+            raise BVHError("is a folder, not a BVH file", path) from None
         except OSError as exc:
             raise BVHError(f"cannot read the file ({exc.strerror or exc}); check the path", path) from None
-    else:
-        text = str(path_or_text)
-    return _parse(text, path)
+        return _parse_bytes(raw, path)
+    return _parse(str(path_or_text), path)
+
+
+_MOTION_LINE = re.compile(rb"(?mi)^[ \t]*MOTION[ \t]*\r?$")
+_PLAIN_DATA = b"0123456789.+-eE \t\r\n"
+_CHUNK_BYTES = 8 << 20
+
+
+def _parse_bytes(raw: bytes, path: str | None) -> Motion:
+    """:func:`_parse` for the bytes of a file, without decoding or splitting its MOTION block
+    when that block holds only plain numbers (otherwise the whole text goes to :func:`_parse`,
+    which gives the same result for any input)."""
+    if _hint_utf16(raw):
+        raise BVHError("the file is UTF-16 text; save it as UTF-8 or ASCII (a BVH file is plain "
+                       "text)", path, 1)
+    m = _MOTION_LINE.search(raw)
+    if m is None or b"\r" in raw[:m.start()].replace(b"\r\n", b"\n"):
+        return _parse(_decode(raw), path)
+    head = _decode(raw[:m.start()])
+    lines = head.splitlines()
+    if len(lines) != raw.count(b"\n", 0, m.start()):
+        return _parse(_decode(raw), path)
+    tok = _Tokens(lines, path)
+    if tok.motion_line is not None:
+        return _parse(_decode(raw), path)
+    tok.motion_line = len(lines) + 1
+    warnings: list[str] = []
+    joints = _parse_hierarchy(tok, warnings)
+    n_ch = sum(len(j.channels) for j in joints)
+    header, data_off = _header_lines(raw, m.end())
+    declared, frame_time, li = _parse_motion_header([""] * tok.motion_line + header,
+                                                    tok.motion_line, path)
+    data = _chunked_table(raw, data_off, n_ch, path, li + 1) if n_ch else None
+    if data is None:
+        return _parse(_decode(raw), path)
+    return _finish(joints, frame_time, data, declared, path, warnings)
+
+
+def _hint_utf16(raw: bytes) -> bool:
+    """Whether ``raw`` looks like UTF-16 text (a BOM, or every other byte zero)."""
+    if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):
+        return True
+    sample = raw[:200]
+    return len(sample) >= 20 and sample.count(0) >= len(sample) // 3
+
+
+def _header_lines(raw: bytes, pos: int) -> tuple[list[str], int]:
+    """The lines after MOTION up to and including the second non-blank one (``Frames:`` and
+    ``Frame Time:``), and the offset of the line after them."""
+    out: list[str] = []
+    nonblank = 0
+    if raw.startswith(b"\n", pos):
+        pos += 1
+    while nonblank < 2 and pos < len(raw):
+        end = raw.find(b"\n", pos)
+        end = len(raw) if end < 0 else end
+        line = _decode(raw[pos:min(end, pos + 4096)]).rstrip("\r")
+        out.append(line)
+        nonblank += bool(line.strip())
+        pos = end + 1
+    return out, min(pos, len(raw))
+
+
+def _chunked_table(raw: bytes, start: int, n_ch: int, path, first_line: int) -> np.ndarray | None:
+    """(F, n_ch) float64 from ``raw[start:]`` parsed in chunks of about 8 MB, each by
+    :func:`_fast_table`; None when some chunk holds anything but plain rows of ``n_ch``
+    numbers (the caller then takes the general path). More than MAX_FRAMES rows: BVHError."""
+    parts, rows, pos, n = [], 0, start, len(raw)
+    while pos < n:
+        end = raw.find(b"\n", min(pos + _CHUNK_BYTES, n))
+        end = n if end < 0 else end + 1
+        chunk = raw[pos:end]
+        pos = end
+        if chunk.translate(None, _PLAIN_DATA):
+            return None
+        if not chunk.strip():
+            continue
+        table = _fast_table(chunk.decode("ascii").splitlines(), n_ch)
+        if table is None:
+            return None
+        rows += table.shape[0]
+        check("frames in the file", rows, MAX_FRAMES, BVHError, path=path, line=first_line,
+              hint="split the take into shorter files")
+        parts.append(table)
+    if not parts:
+        return np.zeros((0, n_ch))
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
 
 class _Tokens:
@@ -153,7 +249,14 @@ def _parse(text: str, path: str | None) -> Motion:
         raise BVHError("no MOTION section; the file is truncated", path, len(lines))
     declared, frame_time, li = _parse_motion_header(lines, tok.motion_line, path)
     n_ch = sum(len(j.channels) for j in joints)
+    check("frames in the file", sum(1 for ln in lines[li:] if ln.strip()), MAX_FRAMES, BVHError,
+          path=path, line=li + 1, hint="split the take into shorter files")
     data = _parse_frames(lines[li:], li + 1, n_ch, path, warnings)
+    return _finish(joints, frame_time, data, declared, path, warnings)
+
+
+def _finish(joints, frame_time, data, declared, path, warnings) -> Motion:
+    """The Motion, with the warnings about the frame count."""
     if declared != data.shape[0]:
         warnings.append(f"header declares {declared} frames but the file has {data.shape[0]}; "
                         f"using {data.shape[0]}")
@@ -179,6 +282,9 @@ def _parse_hierarchy(tok: _Tokens, warnings: list[str]) -> list[BVHJoint]:
         t, ln = tok.take("ROOT, JOINT, End Site or '}'")
         kw = t.upper()
         if kw in ("ROOT", "JOINT"):
+            check("joints", len(joints) + 1, MAX_JOINTS, BVHError, path=path, line=ln)
+            check("joint depth", sum(1 for k in stack if k is not None) + 1, MAX_DEPTH, BVHError,
+                  path=path, line=ln, hint="is the hierarchy's nesting broken?")
             joints.append(_parse_joint(tok, kw, ln, stack, seen_names, warnings))
             stack.append(len(joints) - 1)
         elif kw == "END":
@@ -304,9 +410,10 @@ def _parse_motion_header(lines: list[str], motion_line: int, path) -> tuple[int,
 
     v, vln = header("Frames")
     try:
-        declared = int(float(v))
+        count = float(v)
     except ValueError:
         raise BVHError(f"frame count must be a number, found {v!r}", path, vln) from None
+    declared = int(check("Frames", count, MAX_FRAMES, BVHError, lo=0, path=path, line=vln))
     v, vln = header("Frame Time")
     try:
         frame_time = float(v)
@@ -314,6 +421,8 @@ def _parse_motion_header(lines: list[str], motion_line: int, path) -> tuple[int,
         raise BVHError(f"frame time must be a number, found {v!r}", path, vln) from None
     if not np.isfinite(frame_time) or frame_time <= 0:
         raise BVHError(f"frame time must be a positive number of seconds, found {v!r}", path, vln)
+    check("Frame Time (seconds)", frame_time, MAX_FRAME_TIME, BVHError, lo=1.0 / MAX_FPS,
+          path=path, line=vln, hint=f"the frame rate must be at most {MAX_FPS:g} fps")
     return declared, frame_time, li
 
 

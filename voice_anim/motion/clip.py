@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import BVHError
+from ..limits import MAX_FPS, MAX_FRAMES, check
 from . import rotations as rot
 
 __all__ = ["BVHJoint", "Motion", "motion_from_pose_arrays"]
@@ -255,9 +256,12 @@ class Motion:
 
     def resample(self, fps: float) -> "Motion":
         """Nearest-frame resampling to ``fps`` (rotations are not interpolated)."""
+        fps = check("--fps", fps, MAX_FPS, BVHError, path=self.path)
         if fps <= 0:
             raise BVHError(f"--fps must be positive, got {fps}", self.path)
         duration = self.n_frames * self.frame_time
+        check("frames after resampling", round(duration * fps), MAX_FRAMES, BVHError,
+              path=self.path, hint=f"a {duration:g} s clip at {fps:g} fps; use a lower --fps")
         n = max(1, int(round(duration * fps)))
         src = np.clip(np.round(np.arange(n) / fps / self.frame_time).astype(int), 0,
                       self.n_frames - 1)

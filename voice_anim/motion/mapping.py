@@ -420,18 +420,46 @@ def _segments(children, pos, ends, c) -> int:
     return best
 
 
+def _segments_all(children, pos, ends) -> list[int]:
+    """:func:`_segments` of every joint, in one pass over the skeleton (children first)."""
+    n = len(children)
+    scale = float(np.ptp(pos, axis=0).max()) or 1.0
+    is_child = [False] * n
+    for ch in children:
+        for c in ch:
+            is_child[c] = True
+    order, stack = [], [k for k in range(n) if not is_child[k]]
+    while stack:
+        k = stack.pop()
+        order.append(k)
+        stack.extend(children[k])
+    seg = [0] * n
+    for k in reversed(order):
+        if not children[k]:
+            seg[k] = int(np.linalg.norm(ends[k] - pos[k]) > 1e-6 * scale)
+        else:
+            seg[k] = max(int(np.linalg.norm(pos[c] - pos[k]) > 1e-6 * scale) + seg[c]
+                         for c in children[k])
+    return seg
+
+
 def _find_hips(names, children, pos, ends, height: float, fname: str) -> tuple:
     """(hips, downward limbs, upward limbs): the first joint with three or four limbs, two of
-    them going down and one up; each limb is (child, leaves, leaf offsets, farthest leaf)."""
+    them going down and one up; each limb is (child, leaves, leaf offsets, farthest leaf).
+    Linear in the joints for chains: only joints with three or more children are looked at,
+    and the chain lengths come from one pass (:func:`_segments_all`)."""
     sig = 0.1 * height
     reasons = []
+    seg = _segments_all(children, pos, ends)
     for h in range(len(names)):
         subs = []
+        if len(children[h]) < 3:
+            continue  # fewer than three limbs: not the hips
         for c in children[h]:
             leaves, pts = _subtree_reach(children, ends, c)
             d = pts - pos[h]
             reach = np.linalg.norm(d, axis=1)
-            if reach.max() < sig or _segments(children, pos, ends, c) < 2:
+            if reach.max() < sig or seg[c] < 2:
                 continue  # too short, or one bone (a helper: IK target, pole, pelvis bone)
             far = leaves[int(np.argmax(reach))]
             subs.append((c, leaves, d, far))

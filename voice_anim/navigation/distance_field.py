@@ -84,6 +84,18 @@ def _as_cells(goals) -> np.ndarray:
     return np.rint(arr).astype(np.int64)
 
 
+def _check_costs(grid: Grid) -> None:
+    """PlannerError unless every extra cell cost is a finite number >= 0 and every height is
+    finite (a negative cost would make a shortest path undefined)."""
+    cost = grid.cost
+    if not (np.isfinite(cost).all() and (cost >= 0).all()):
+        bad = np.argwhere(~(np.isfinite(cost) & (cost >= 0)))[0]
+        raise PlannerError(f"grid cost at cell (x={bad[1]}, y={bad[0]}) is "
+                           f"{cost[bad[0], bad[1]]}; extra costs must be finite and >= 0")
+    if not np.isfinite(grid.heights).all():
+        raise PlannerError("grid heights contain NaN or inf; heights must be finite metres")
+
+
 class DistanceField:
     """Exact shortest-path distance from every grid point to the nearest goal.
 
@@ -196,6 +208,7 @@ class DistanceField:
         st.full = False
         st.touched = st.invalidated = st.changed = st.sweeps = st.expansions = 0
         st.updates += 1
+        _check_costs(g)
         changed = self._changed_cells()
         any_cell = bool(changed.any())
         if not any_cell and not self._goals_dirty:
@@ -327,6 +340,7 @@ class DistanceField:
 
     def _full_recompute(self) -> None:
         g = self.grid
+        _check_costs(g)
         H, W = self._shape
         inner = (slice(1, -1), slice(1, -1))
         self._free[inner] = g.free

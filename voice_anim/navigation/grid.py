@@ -17,6 +17,7 @@ import math
 import numpy as np
 
 from ..errors import PlannerError
+from ..limits import MAX_CLEARANCE_RADIUS, MAX_GRID_CELLS, check
 
 __all__ = ["Grid", "octile", "SQRT2"]
 
@@ -49,8 +50,12 @@ class Grid:
         if width < 1 or height < 1:
             raise PlannerError(f"Grid size {width}x{height} is empty: width and height must be "
                                "at least 1 (check the grid extent and cell size settings)")
-        if not cell_size > 0:
+        check("Grid cells (width x height)", width * height, MAX_GRID_CELLS, PlannerError,
+              hint="use a coarser cell_size")
+        if not cell_size > 0 or not math.isfinite(cell_size):
             raise PlannerError(f"Grid cell_size {cell_size} must be positive")
+        if not all(math.isfinite(float(c)) for c in origin):
+            raise PlannerError(f"Grid origin {tuple(origin)} must be finite")
         self.width = width
         self.height = height
         self.cell_size = float(cell_size)
@@ -113,14 +118,18 @@ class Grid:
 
     def clearance(self, radius: float) -> np.ndarray:
         """The safety border L: free cells within ``radius`` (world units) of a blocked cell,
-        as an (height, width) bool mask."""
-        rc = radius / self.cell_size
+        as an (height, width) bool mask. ``radius`` above MAX_CLEARANCE_RADIUS (or NaN):
+        PlannerError; the work is bounded by the grid size whatever the radius."""
+        radius = float(check("clearance radius (m)", radius, MAX_CLEARANCE_RADIUS, PlannerError))
+        rc = min(radius / self.cell_size, float(self.width + self.height))
         r = int(math.floor(rc + 1e-9))
         blocked = ~self.free
         out = np.zeros_like(blocked)
         if r <= 0 or not blocked.any():
             return out
         H, W = blocked.shape
+        if rc * rc >= (H - 1) ** 2 + (W - 1) ** 2:  # the disc covers the grid from anywhere
+            return self.free.copy()
         # a disc is a stack of horizontal runs: dilate each row by the run's half-width with a
         # prefix count, then shift it by the run's row offset
         count = np.zeros((H, W + 1), dtype=np.int32)

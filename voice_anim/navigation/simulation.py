@@ -38,6 +38,7 @@ import math
 import numpy as np
 
 from ..errors import PlannerError
+from ..limits import MAX_CHARACTERS, MAX_STEP_DT, check
 from . import steering
 from .command_table import CommandTable
 from .distance_field import DistanceField
@@ -166,7 +167,11 @@ class Simulation(CommandTable, GoalSeeking):
         A start outside the grid is moved to the nearest grid point; a start overlapping
         another character is moved to the nearest spot that does not (status says so)."""
         state, status = NavState.IDLE, "idle"
+        check("characters", len(self._names) + 1, MAX_CHARACTERS, PlannerError)
         xy = np.array([float(position_xy[0]), float(position_xy[1])])
+        if not np.isfinite(xy).all() or not math.isfinite(float(heading)):
+            raise PlannerError(f"add_character({name!r}): position {tuple(xy)} and heading "
+                               f"{heading} must be finite numbers")
         x0, y0, x1, y1 = self.grid.extent
         clamped = np.array([min(max(xy[0], x0), x1), min(max(xy[1], y0), y1)])
         if not np.allclose(clamped, xy):
@@ -228,7 +233,12 @@ class Simulation(CommandTable, GoalSeeking):
 
     def set_targets(self, targets: dict[str, tuple[float, float]]) -> None:
         """Named goal points; ``"target"`` is the default name used by "go to the target"."""
-        self.targets = {str(k): (float(v[0]), float(v[1])) for k, v in targets.items()}
+        out = {str(k): (float(v[0]), float(v[1])) for k, v in targets.items()}
+        bad = [k for k, v in out.items() if not (math.isfinite(v[0]) and math.isfinite(v[1]))]
+        if bad:
+            raise PlannerError(f"set_targets: target {bad[0]!r} is at {out[bad[0]]}; positions "
+                               "must be finite numbers")
+        self.targets = out
 
     def set_heights(self, heights: np.ndarray) -> None:
         """Ground height per grid point, shape (H, W) (from ray casts); root z follows it and
@@ -396,6 +406,8 @@ class Simulation(CommandTable, GoalSeeking):
         dt = float(dt)
         if not dt > 0 or not math.isfinite(dt):
             raise PlannerError(f"step(dt): dt must be positive seconds, got {dt}")
+        check("step(dt) seconds", dt, MAX_STEP_DT, PlannerError,
+              hint="step a long pause in several calls")
         if not self._names:
             return []
         parts = max(1, int(math.ceil(dt / max(self.config.max_substep, 1e-3) - 1e-9)))

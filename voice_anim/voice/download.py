@@ -31,6 +31,7 @@ import urllib.error
 import urllib.parse
 import urllib.request
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import Callable
@@ -201,7 +202,10 @@ def check_archive(archive: zipfile.ZipFile, max_bytes: int = MAX_UNPACKED_BYTES)
 
 def safe_extract(zip_path: str | os.PathLike, dest_dir: str | os.PathLike,
                  max_bytes: int = MAX_UNPACKED_BYTES) -> Path:
-    """Extract ``zip_path`` into ``dest_dir`` after :func:`check_archive`; return ``dest_dir``."""
+    """Extract ``zip_path`` into ``dest_dir`` after :func:`check_archive`; return ``dest_dir``.
+
+    Every failure (not a zip, CRC or truncation errors, encrypted members, unknown compression
+    methods, a member that clashes with a folder, a full disk) raises DownloadError."""
     dest_dir = Path(dest_dir)
     try:
         with zipfile.ZipFile(zip_path) as archive:
@@ -212,8 +216,19 @@ def safe_extract(zip_path: str | os.PathLike, dest_dir: str | os.PathLike,
                 if target != root and root not in target.parents:  # belt and braces
                     raise DownloadError(f"unsafe path {info.filename!r} in the model archive")
                 archive.extract(info, dest_dir)
-    except zipfile.BadZipFile as err:
+    except DownloadError:
+        raise
+    except (zipfile.BadZipFile, zlib.error, EOFError, ValueError) as err:
         raise DownloadError(f"{zip_path} is not a valid zip archive ({err}); nothing was installed") from err
+    except RuntimeError as err:  # an encrypted member (zipfile asks for a password)
+        raise DownloadError(f"{zip_path}: the model archive is encrypted or unreadable ({err}); "
+                            "nothing was installed") from err
+    except NotImplementedError as err:  # a compression method zipfile does not know
+        raise DownloadError(f"{zip_path}: the model archive uses an unsupported compression "
+                            f"method ({err}); nothing was installed") from err
+    except OSError as err:  # a member that clashes with a folder, a full disk, ...
+        raise DownloadError(f"{zip_path}: cannot unpack the model archive into {dest_dir} "
+                            f"({err.strerror or err}); nothing was installed") from err
     return dest_dir
 
 

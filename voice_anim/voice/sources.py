@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import os
 import queue
+import struct
 import time
 import wave
 
 import numpy as np
 
 from ..errors import DependencyMissing, SpeechError
+from ..limits import MAX_SAMPLE_RATE, MAX_WAV_SECONDS, MIN_SAMPLE_RATE, check
 from .segmenter import SAMPLE_RATE
 
 
@@ -32,28 +34,85 @@ def resample(samples: np.ndarray, src_rate: int, dst_rate: int = SAMPLE_RATE) ->
 
 
 def read_wav(path: str | os.PathLike) -> np.ndarray:
-    """A WAV file as 16 kHz mono int16 (channels averaged, resampled when needed)."""
+    """A WAV file as 16 kHz mono int16 (channels averaged, resampled when needed).
+
+    The header is checked before any sample is read: the sample rate within
+    MIN_SAMPLE_RATE..MAX_SAMPLE_RATE, the duration within MAX_WAV_SECONDS (frames counted from
+    the header and the file size, so an inflated count allocates nothing). 16 kHz mono 16-bit
+    files are read in chunks straight into the int16 result (2 bytes per sample); other formats
+    go through float64 for mixing and resampling. Data truncated mid-frame is read up to the
+    last whole frame. Every problem raises SpeechError naming the file."""
     try:
         with wave.open(str(path), "rb") as w:
             rate, width, channels = w.getframerate(), w.getsampwidth(), w.getnchannels()
-            raw = w.readframes(w.getnframes())
-    except FileNotFoundError as err:
-        raise SpeechError(f"{path}: no such WAV file") from err
-    except (wave.Error, EOFError) as err:
+            frames = _frames_available(path, w.getnframes(), width * channels)
+            _check_format(path, rate, width, frames)
+            if (rate, width, channels) == (SAMPLE_RATE, 2, 1):
+                return _read_int16(w, frames)
+            raw = w.readframes(frames)
+    except (FileNotFoundError, IsADirectoryError, NotADirectoryError) as err:
+        kind = "is a folder, not a WAV file" if isinstance(err, IsADirectoryError) else "no such WAV file"
+        raise SpeechError(f"{path}: {kind}") from err
+    except OSError as err:
+        raise SpeechError(f"{path}: cannot read the file ({err.strerror or err})") from err
+    except (wave.Error, EOFError, ValueError, OverflowError, RuntimeError, struct.error) as err:
         raise SpeechError(f"{path}: not a readable PCM WAV file ({err}); convert it with "
                           f"`sox {path} -r 16000 -c 1 -b 16 out.wav`") from err
+    raw = raw[:len(raw) // (width * channels) * (width * channels)]
     if width == 2:
         data = np.frombuffer(raw, "<i2").astype(np.float64)
     elif width == 1:
         data = (np.frombuffer(raw, np.uint8).astype(np.float64) - 128.0) * 256.0
-    elif width == 4:
-        data = np.frombuffer(raw, "<i4").astype(np.float64) / 65536.0
     else:
-        raise SpeechError(f"{path}: {8 * width}-bit WAV is not supported; use 16-bit PCM")
+        data = np.frombuffer(raw, "<i4").astype(np.float64) / 65536.0
+    del raw
     if channels > 1:
         data = data.reshape(-1, channels).mean(axis=1)
     data = resample(data, rate, SAMPLE_RATE)
     return np.clip(np.round(data), -32768, 32767).astype(np.int16)
+
+
+def _frames_available(path, declared: int, frame_bytes: int) -> int:
+    """The declared frame count, capped by what the file's size can hold."""
+    try:
+        size = os.path.getsize(path)
+    except OSError:
+        return declared
+    return max(0, min(declared, size // max(1, frame_bytes)))
+
+
+def _check_format(path, rate: int, width: int, frames: int) -> None:
+    """SpeechError for an unsupported sample width, a sample rate or duration out of bounds."""
+    if width not in (1, 2, 4):
+        raise SpeechError(f"{path}: {8 * width}-bit WAV is not supported; use 16-bit PCM")
+    check(f"{path}: sample rate (Hz)", rate, MAX_SAMPLE_RATE, SpeechError, lo=MIN_SAMPLE_RATE,
+          hint=f"convert it with `sox {path} -r 16000 -c 1 -b 16 out.wav`")
+    check(f"{path}: duration (s)", frames / rate, MAX_WAV_SECONDS, SpeechError,
+          hint="cut the recording into shorter files")
+
+
+def _read_int16(w: wave.Wave_read, frames: int) -> np.ndarray:
+    """``frames`` 16-bit mono frames of ``w``, read in chunks into one int16 array (fewer when
+    the data is truncated)."""
+    out = np.empty(frames, np.int16)
+    got, step = 0, 1 << 20
+    while got < frames:
+        raw = w.readframes(min(step, frames - got))
+        n = len(raw) // 2
+        if n == 0:
+            break
+        out[got:got + n] = np.frombuffer(raw[:2 * n], "<i2")
+        got += n
+    return out[:got] if got < frames else out
+
+
+def wav_problem(path: str | os.PathLike) -> str:
+    """Why ``path`` cannot be read by :func:`read_wav` ("" when it can); reads the samples."""
+    try:
+        samples = read_wav(path)
+    except SpeechError as err:
+        return str(err)
+    return "" if len(samples) else f"{path}: holds no samples"
 
 
 def _rms(pcm: bytes) -> float:

@@ -1,0 +1,52 @@
+"""Every operator has one error boundary: an error is one line, the operator cancels, the
+scene is not left half-changed, and only a bug prints a traceback (to the console)."""
+from __future__ import annotations
+
+import importlib
+
+import pytest
+
+
+def _scene_setup(addon):
+    return importlib.import_module(f"{addon}.operators.navigation.scene_setup")
+
+
+def test_every_operator_is_guarded(blender, addon):
+    classes = [getattr(blender.types, n) for n in dir(blender.types) if n.startswith("VOICEANIM_OT_")]
+    assert len(classes) >= 20
+    for cls in classes:
+        for name in ("execute", "invoke", "modal"):
+            fn = getattr(cls, name, None)
+            if fn is not None:
+                assert getattr(fn, "_voice_anim_guarded", False), f"{cls.__name__}.{name}"
+
+
+def test_a_bug_is_one_line_and_cancels(blender, addon, monkeypatch, capfd):
+    module = _scene_setup(addon)
+
+    def broken(*args, **kwargs):
+        raise ZeroDivisionError("simulated bug")
+
+    monkeypatch.setattr(module.scene_io, "targets_collection", broken)
+    before = len(blender.data.objects)
+    with pytest.raises(RuntimeError) as info:
+        blender.ops.voiceanim.add_target(name="Target")
+    message = str(info.value)
+    assert "Add Target failed (ZeroDivisionError: simulated bug)" in message
+    assert "bug in Voice Anim" in message and "\n" not in message.strip()
+    assert "Traceback" in capfd.readouterr().err          # the details went to the console
+    assert len(blender.data.objects) <= before + 1        # the empty made before the failure
+    # is the only trace, and undo takes it back (bpy.ops.ed.undo needs a window: not here)
+
+
+def test_our_errors_are_reported_as_they_are(blender, addon, monkeypatch, capfd):
+    module = _scene_setup(addon)
+    errors = importlib.import_module(f"{addon}.voice_anim.errors")
+
+    def refuse(*args, **kwargs):
+        raise errors.PlannerError("the targets collection is linked from a library: make it local")
+
+    monkeypatch.setattr(module.scene_io, "targets_collection", refuse)
+    with pytest.raises(RuntimeError, match="Add Target: the targets collection is linked"):
+        blender.ops.voiceanim.add_target(name="Target")
+    assert "Traceback" not in capfd.readouterr().err

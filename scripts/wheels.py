@@ -8,7 +8,17 @@ whose Python tag matches the running interpreter. So we bundle, for every platfo
 
 * one pure ``py3-none-any`` wheel where the package publishes one (preferred: it serves every
   Blender), and otherwise
-* one binary wheel per Blender Python: 3.11 (Blender 4.2 - 5.0) and 3.13 (later releases).
+* one binary wheel per Blender Python: 3.11 (Blender 4.2 - 5.0), 3.13 (official 5.1+ builds)
+  and 3.14 (distribution builds of Blender 5.x, e.g. Debian's).
+
+Blender decides which Pythons an extension supports from its wheels alone: the set of the
+``cpXY`` tags of all listed wheels (``py3`` wheels count only when no wheel names a minor
+version; bl_pkg ``python_versions_from_wheels``). A Blender whose Python is not in that set
+refuses the zip ("This Python version (3.14) isn't compatible with (3.13, 3.11)"), so every
+platform zip carries at least one cp314 wheel (cffi). A pin whose project publishes no wheel
+for a Python gets a ``python_version`` marker in ``requirements-runtime.txt``: that Blender
+installs the extension without it, and the add-on says in its UI which engine is missing and
+why (pocketsphinx 5.1.1 has no cp314 wheel).
 
 The pins live in ``requirements-runtime.txt`` (pip syntax with environment markers, so
 ``pip install -r`` works on a real machine too). Below the pins, ``# lock:`` comment lines record
@@ -64,8 +74,9 @@ CACHE_DIR = Path(os.environ.get("VOICE_ANIM_WHEEL_CACHE")
                  or Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
                  / "voice_anim" / "wheels")
 
-# Blender's Python per release line: 3.11 for Blender 4.2 - 5.0, 3.13 for 5.1 and later.
-PYTHONS = ("3.11", "3.13")
+# Blender's Python per release line: 3.11 for Blender 4.2 - 5.0, 3.13 for official 5.1+ builds,
+# 3.14 for distribution builds of 5.x (Debian sid's Blender 5.2). PYTHONS[0] is the oldest.
+PYTHONS = ("3.11", "3.13", "3.14")
 
 
 @dataclass(frozen=True)
@@ -379,6 +390,12 @@ def check_coverage(pins: list[Pin], locked: list[Locked]) -> None:
                     problems.append(f"{pin.spec} for {target.platform} / Python {python}: {hits}")
                 elif str(parse_wheel_filename(hits[0])[1]) != pin.version:
                     problems.append(f"{pin.spec}: locked {hits[0]} has another version")
+            # Blender accepts a zip only on a Python that one of its wheels names (see the
+            # module docstring): each platform zip needs a wheel tagged with every Python.
+            if not any(python in wheel_pythons(e.file) and
+                       {"any", target.platform} & wheel_platforms(e.file) for e in locked):
+                problems.append(f"no wheel names Python {python} for {target.platform}: "
+                                f"Blender on that Python would refuse the zip")
     if problems:
         raise WheelsError("the lock does not cover the pins exactly:\n  " + "\n  ".join(problems)
                           + "\nrun scripts/wheels.py --lock")

@@ -36,11 +36,26 @@ os.environ["BLENDER_USER_RESOURCES"] = _PROFILE
 
 
 def pytest_report_header(config):
-    return f"voice_anim: Blender profile {_PROFILE}"
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        bpy_version = version("bpy")
+    except PackageNotFoundError:
+        bpy_version = "not installed"
+    return [f"voice_anim: bpy {bpy_version} (Python {sys.version.split()[0]}, {sys.prefix})",
+            f"voice_anim: Blender profile {_PROFILE}",
+            f"voice_anim: extension zip {os.environ.get('VOICE_ANIM_TEST_ZIP') or 'built here'}"]
 
 
 @pytest.fixture(scope="session")
 def built_zip(tmp_path_factory) -> Path:
+    """The linux-x64 zip: ``$VOICE_ANIM_TEST_ZIP`` when set (``./run test`` builds it once and
+    every bpy version installs that same file, as users install one zip in any Blender), else
+    built here."""
+    shared = os.environ.get("VOICE_ANIM_TEST_ZIP")
+    if shared:
+        assert Path(shared).is_file(), f"VOICE_ANIM_TEST_ZIP={shared} is not a file"
+        return Path(shared)
     import build  # scripts/build.py
 
     out = tmp_path_factory.mktemp("dist")

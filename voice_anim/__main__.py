@@ -4,4 +4,8 @@ import sys
 from .cli import main
 
 if __name__ == "__main__":
-    sys.exit(main())
+    rc = main()
+    if "bpy" in sys.modules:   # bpy 4.2 crashes in interpreter finalization: see cli/bake.exit_process
+        from .cli.bake import exit_process  # only a verb that imported bpy gets here
+        exit_process(rc)
+    sys.exit(rc)

@@ -542,10 +542,12 @@ class DependencyCheck:
         problems = []
         engine, lang = prefs.engine, prefs.language
         if engine == 'POCKETSPHINX' and not _importable("pocketsphinx"):
-            problems.append("pocketsphinx is not installed: pick the Vosk engine, or type commands")
+            problems.append(f"{self.why_missing('pocketsphinx')}: pick the Vosk engine, or type "
+                            "commands")
         if engine == 'VOSK':
             if not _importable("vosk"):
-                problems.append("vosk is not installed: pick the PocketSphinx engine, or type commands")
+                problems.append(f"{self.why_missing('vosk')}: pick the PocketSphinx engine, or "
+                                "type commands")
             if not prefs.model_dir and not _default_vosk_model(lang.lower()):
                 problems.append("No vosk model: press Download Speech Model (English) or set the "
                                 "Model Folder in the add-on preferences")
@@ -555,6 +557,25 @@ class DependencyCheck:
             problems.append(input_devices.reason)
         self.problems = problems
         return problems
+
+    @staticmethod
+    def why_missing(module: str) -> str:
+        """"<module> is not installed", or, when the extension ships that module's wheels but
+        none for this Python (pocketsphinx publishes no cp314 wheel), that reason."""
+        import re
+        import sys
+        from pathlib import Path
+
+        manifest = Path(__file__).resolve().parents[2] / "blender_manifest.toml"
+        try:
+            listed = re.findall(rf"/{module}-[^\"/]+\.whl", manifest.read_text(encoding="utf-8"))
+        except OSError:
+            listed = []
+        tag = "cp%d%d" % sys.version_info[:2]
+        if listed and not any(re.search(rf"-({tag}|py3|py2\.py3)-", w) for w in listed):
+            return (f"{module} is not available: it publishes no wheel for Python "
+                    f"{sys.version_info[0]}.{sys.version_info[1]}, the Python of this Blender")
+        return f"{module} is not installed"
 
     def get(self, prefs) -> list[str]:
         """The cached problems, checked again only when engine, language or model folder

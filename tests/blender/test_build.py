@@ -22,10 +22,11 @@ from devtools.paths import ROOT
 
 PY = "%d.%d" % sys.version_info[:2]  # this interpreter = the Blender Python under test
 CP = "cp" + PY.replace(".", "")
-OTHER_CP = {"cp311": "cp313", "cp313": "cp311"}.get(CP, "cp311")
+# The other Blender Pythons we bundle wheels for (3.11, 3.13, 3.14; wheels.PYTHONS).
+OTHER_CPS = ["cp" + p.replace(".", "") for p in wheels.PYTHONS if p != PY]
 PLATFORMS = ["linux-x64", "windows-x64", "macos-arm64", "macos-x64"]
-# Packages whose wheels are CPython-version specific: both Blender Pythons must be covered.
-BINARY_PACKAGES = {"cffi", "pocketsphinx"}
+# Packages whose wheels are CPython-version specific, and the Blender Pythons they cover.
+BINARY_PACKAGES = {"cffi": {"3.11", "3.13", "3.14"}, "pocketsphinx": {"3.11", "3.13"}}
 # Shipped by Blender itself (its bundled site-packages); vosk imports requests.
 BLENDER_PROVIDED = ["requests", "urllib3", "idna", "certifi", "charset_normalizer"]
 
@@ -212,7 +213,7 @@ def test_corrupt_cache_entry_is_not_used(tmp_path, lock):
 def test_newer_python_wheels_carry_the_tie_break_build_tag(lock):
     for entry in lock:
         pythons = wheels.wheel_pythons(entry.file)
-        if pythons == {"3.13"}:
+        if pythons in ({"3.13"}, {"3.14"}):
             assert entry.bundled == entry.file.replace(
                 f"-{entry.version}-", f"-{entry.version}-{wheels.TIE_BREAK_BUILD_TAG}-", 1)
         else:
@@ -220,6 +221,8 @@ def test_newer_python_wheels_carry_the_tie_break_build_tag(lock):
     assert wheels.bundled_name("cffi-2.1.1-cp313-cp313-win_amd64.whl") == \
         "cffi-2.1.1-0-cp313-cp313-win_amd64.whl"
     assert wheels.wheel_pythons("cffi-2.1.1-0-cp313-cp313-win_amd64.whl") == {"3.13"}
+    assert wheels.bundled_name("cffi-2.1.1-cp314-cp314-win_amd64.whl") == \
+        "cffi-2.1.1-0-cp314-cp314-win_amd64.whl"
 
 
 def test_wheel_tag_helpers():
@@ -278,11 +281,12 @@ def test_each_zip_has_exactly_its_own_wheels(zips, lock):
         for name in shipped:
             plats = wheels.wheel_platforms(name)
             assert plats == {"any"} or platform in plats, (platform, name)
-        # a binary package needs one wheel per Blender Python on every platform
-        for package in BINARY_PACKAGES:
+        # a binary package needs one wheel per Blender Python on every platform, where the
+        # project publishes one (pocketsphinx 5.1.1 has no cp314 wheel)
+        for package, wanted in BINARY_PACKAGES.items():
             pythons = {py for name in shipped if name.startswith(package + "-")
                        for py in wheels.wheel_pythons(name)}
-            assert pythons == {"3.11", "3.13"}, (platform, package, pythons)
+            assert pythons == wanted, (platform, package, pythons)
         vosk = [n for n in shipped if n.startswith("vosk-")]
         vosk_version = "0.3.44" if platform.startswith("macos") else "0.3.45"
         assert len(vosk) == 1 and vosk[0].startswith(f"vosk-{vosk_version}-"), (platform, vosk)
@@ -375,7 +379,8 @@ def test_blender_installs_the_wheels_from_the_zip(addon):
                        "websockets-17.4"})
     assert [n[:-len(".dist-info")] for n in installed] == expected
     assert list(site.glob(f"_cffi_backend.cpython-{CP[2:]}-*.so"))
-    assert not list(site.glob(f"**/*cpython-{OTHER_CP[2:]}*"))
+    for other in OTHER_CPS:
+        assert not list(site.glob(f"**/*cpython-{other[2:]}*")), other
     assert bpy.app.version >= (4, 2, 0)
     # Blender puts that folder on sys.path (in real Blender ahead of its own site-packages; with
     # the bpy module it is appended, so the dev venv's copies would win an import here) and
@@ -417,6 +422,61 @@ def test_blenders_own_wheel_selection_per_platform(zips, monkeypatch):
             assert {"any", platform} & wheels.wheel_platforms(name), (platform, name)
         sounddevice = next(n for n in chosen if n.startswith("sounddevice-"))
         assert sounddevice.endswith("-any.whl") == (platform == "linux-x64"), sounddevice
+
+
+def test_every_blender_python_accepts_every_zip(zips, manifest):
+    """Blender derives the Pythons an extension supports from its wheels' tags and refuses the
+    zip on any other ("This Python version (3.14) isn't compatible with (3.13, 3.11)"): run its
+    own check on each zip's manifest for Python 3.11, 3.13 and 3.14 (distribution builds)."""
+    import importlib
+    import tomllib
+
+    import bpy  # noqa: F401  bl_pkg needs it
+
+    utils = importlib.import_module("bl_pkg.bl_extension_utils")
+    if not hasattr(utils, "pkg_manifest_params_compatible_or_error"):
+        pytest.skip("this bpy's bl_pkg has no manifest compatibility check to call")
+    assert wheels.PYTHONS == ("3.11", "3.13", "3.14")
+    for platform, path in zips.items():
+        with zipfile.ZipFile(path) as z:
+            listed = tomllib.loads(z.read("blender_manifest.toml").decode())["wheels"]
+        found = utils.python_versions_from_wheels(listed)
+        assert not isinstance(found, str), found
+        claimed = [".".join(map(str, v)) for v in found]
+        assert {"3.11", "3.13", "3.14"} <= set(claimed), (platform, claimed)
+        for python in wheels.PYTHONS:
+            major, minor = map(int, python.split("."))
+            error = utils.pkg_manifest_params_compatible_or_error(
+                blender_version_min=manifest["blender_version_min"], blender_version_max="",
+                platforms=[platform], python_versions=claimed, this_platform=platform,
+                this_blender_version=(5, 2, 0), this_python_version=(major, minor, 0),
+                error_fn=print)
+            assert error is None, (platform, python, error)
+
+
+def test_python_3_14_gets_every_wheel_but_pocketsphinx(zips):
+    """pocketsphinx 5.1.1 publishes no cp314 wheel: on Python 3.14 the zip installs without it
+    (cffi has its cp314 build), and the Voice panel says why (``DependencyCheck.why_missing``)."""
+    for platform, path in zips.items():
+        served = [n for n in zip_wheels(path) if wheels.wheel_serves(n, platform, "3.14")]
+        projects = sorted({n.split("-", 1)[0] for n in served})
+        assert projects == ["cffi", "colorama", "pycparser", "sounddevice", "srt", "tqdm",
+                            "vosk", "websockets"], (platform, served)
+        (cffi,) = [n for n in served if n.startswith("cffi-")]
+        assert wheels.wheel_pythons(cffi) == {"3.14"}, cffi
+
+
+def test_why_missing_names_the_python_without_a_wheel(addon, monkeypatch):
+    import importlib
+
+    listening = importlib.import_module(addon + ".operators.voice.listening")
+    why = listening.DependencyCheck.why_missing
+    assert why("pocketsphinx") == "pocketsphinx is not installed"   # this Python has its wheel
+    assert why("vosk") == "vosk is not installed"                   # py3 wheels serve every Python
+    monkeypatch.setattr(sys, "version_info", (3, 14, 0, "final", 0))
+    assert why("pocketsphinx") == ("pocketsphinx is not available: it publishes no wheel for "
+                                   "Python 3.14, the Python of this Blender")
+    assert why("vosk") == "vosk is not installed"
 
 
 def test_blender_4_2_0_keeps_the_python_3_11_wheels(zips):

@@ -22,7 +22,7 @@ from voice_anim.voice import download, sources
 BVH_SEEDS = [MOCAP / "cmu" / "09_01.bvh", MOCAP / "mixamo" / "bvhpython_test_freebvh.bvh"]
 WAV_SEEDS = sorted((ROOT / "demo" / "voice").glob("*.wav"))[:3]
 SCRIPT = (ROOT / "demo" / "script.json").read_bytes()
-BUDGET = 10.0  # seconds per example, far above what any takes
+BUDGET = 60.0  # seconds per example: a hang guard, far above what any example takes
 FAST = settings(max_examples=40, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 

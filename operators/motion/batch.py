@@ -131,6 +131,9 @@ def _export_one(context, result, out_path: str, fmt: str) -> None:
             created.append(action)
             scene.collection.children.unlink(collection)
             target_scene.collection.children.link(collection)
+            # Blender 5.2 crashes writing a scene made by scenes.new() whose view layer was never
+            # evaluated; evaluating it first is harmless on every version
+            target_scene.view_layers[0].update()
             _write_atomic(out_path, lambda p: bpy.data.libraries.write(
                 p, {target_scene, action}, path_remap='NONE', fake_user=True, compress=True))
         elif fmt == "fbx":

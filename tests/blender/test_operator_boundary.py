@@ -3,8 +3,13 @@ scene is not left half-changed, and only a bug prints a traceback (to the consol
 from __future__ import annotations
 
 import importlib
+import os
+import subprocess
+import sys
 
 import pytest
+
+from devtools.paths import ROOT
 
 
 def _scene_setup(addon):
@@ -50,3 +55,19 @@ def test_our_errors_are_reported_as_they_are(blender, addon, monkeypatch, capfd)
     with pytest.raises(RuntimeError, match="Add Target: the targets collection is linked"):
         blender.ops.voiceanim.add_target(name="Target")
     assert "Traceback" not in capfd.readouterr().err
+
+
+def test_bake_cli_reports_a_broken_blend_in_one_line(tmp_path):
+    """The bake verb's boundary: a file that is not a .blend is one line and exit 1, with no
+    traceback and no output file; --debug adds the traceback."""
+    broken = tmp_path / "broken.blend"
+    broken.write_bytes(b"BLENDER-v402" + bytes(range(256)) * 8)
+    env = dict(os.environ, PYTHONPATH=str(ROOT), BLENDER_USER_RESOURCES=str(tmp_path / "profile"))
+    cmd = [sys.executable, "-m", "voice_anim", "bake", str(broken), "--out", str(tmp_path / "o.blend")]
+    done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=240)
+    assert done.returncode == 1, done.stderr
+    assert "voice_anim bake: error:" in done.stderr and "Traceback" not in done.stderr
+    assert not (tmp_path / "o.blend").exists()
+    debug = subprocess.run(cmd + ["--debug"], cwd=ROOT, env=env, capture_output=True, text=True,
+                           timeout=240)
+    assert debug.returncode == 1 and "Traceback" in debug.stderr

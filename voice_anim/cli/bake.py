@@ -21,9 +21,10 @@ import importlib
 import json
 import os
 import sys
+import traceback
 from pathlib import Path
 
-from ..errors import DependencyMissing, VoiceAnimError
+from ..errors import DependencyMissing, VoiceAnimError, one_line, stop_signals
 from ..voice.grammar import load_grammar
 from .addon import SOURCE_MODULE, source_addon
 
@@ -40,6 +41,7 @@ def _parser() -> argparse.ArgumentParser:
                         '\'80:{"action": "run"}\' (repeatable)')
     p.add_argument("--scene", help="scene name (default: the file's active scene)")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    p.add_argument("--debug", action="store_true", help="show tracebacks of unexpected errors")
     return p
 
 
@@ -103,11 +105,19 @@ def _enable_addon(bpy) -> tuple[str, object | None]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The bake verb: 0 when the baked file was saved; 1 for an error (one line, a traceback
+    only with ``--debug``); 130 when Ctrl-C or SIGTERM stopped it (nothing saved)."""
     args = _parser().parse_args(argv)
     try:
-        rc = _run(args)
-    except VoiceAnimError as err:
-        print(f"voice_anim bake: error: {err}", file=sys.stderr)
+        with stop_signals():
+            rc = _run(args)
+    except KeyboardInterrupt:
+        print("voice_anim bake: interrupted; nothing was saved", file=sys.stderr)
+        rc = 130
+    except Exception as err:  # noqa: BLE001 - the boundary: one line, a traceback with --debug
+        if args.debug:
+            traceback.print_exc()
+        print(f"voice_anim bake: error: {one_line(err)}", file=sys.stderr)
         rc = 1
     if "bpy" in sys.modules and _is_cli_process():
         exit_process(rc)

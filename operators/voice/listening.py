@@ -188,9 +188,9 @@ class VoiceController:
         options = engine_settings(prefs)
         module = "pocketsphinx" if options["engine"] == "pocketsphinx" else "vosk"
         if not _importable(module):
-            raise DependencyMissing(f"{module} is not installed, so the {module} engine cannot "
-                                    "listen: pick the other engine in the preferences, or type "
-                                    "commands")
+            raise DependencyMissing(f"{DependencyCheck.why_missing(module)}, so the {module} engine "
+                                    "cannot listen: pick the other engine in the preferences, or "
+                                    "type commands")
         names, clips = runtime_vocabulary(scene)
         spec = {"options": options, "names": names, "clips": clips, "wav": None,
                 "realtime": False, "device": None}

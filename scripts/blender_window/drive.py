@@ -30,9 +30,9 @@ Checks, in order (each one recorded with its time; later checks go on after a fa
   ALSA's default capture device;
 * ``voice`` (with ``--voice``): Start Listening on the default microphone (an ALSA ``file``
   capture device playing a demo recording, set up by run.sh), the spoken command reaches the
-  scene's command queue, and a short bake moves the character. Known to fail inside Debian's
-  Blender (libavfilter loads the system libpocketsphinx into the process): that symptom is recorded
-  as an expected failure, anything else as a failure;
+  scene's command queue, and a short bake moves the character. On a Blender whose Python has
+  no pocketsphinx wheel (3.14) the default engine is not bundled: that refusal is recorded as an
+  expected failure, anything else as a failure;
 * ``python_errors``: no Python traceback was printed meanwhile (panel draw functions, operators,
   timers: Blender prints them and goes on, so nothing else would notice).
 
@@ -60,10 +60,9 @@ _SPEC.loader.exec_module(fit_check)
 
 EXT = "bl_ext.user_default.voice_anim"
 TAB = "Voice Anim"
-XFAIL_VOICE = ("Debian's blender links libavfilter, which loads the system libpocketsphinx.so.3; "
-               "its symbols clash with the wheel's copy until the recognizer runs in a child "
-               "process")
-XFAIL_SYMPTOMS = ("Failed to initialize PocketSphinx", "Unknown argument", "cmd_ln")
+XFAIL_VOICE = ("pocketsphinx publishes no wheel for this Blender's Python (3.14), so the default "
+               "English engine is not bundled there; the sidebar says so")
+XFAIL_SYMPTOMS = ("publishes no wheel for Python",)
 
 
 def parse_args():

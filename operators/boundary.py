@@ -17,7 +17,7 @@ import traceback
 
 import bpy
 
-from ..voice_anim.errors import VoiceAnimError
+from ..voice_anim.errors import VoiceAnimError, one_line
 
 _GUARDED = "_voice_anim_guarded"
 
@@ -25,10 +25,9 @@ _GUARDED = "_voice_anim_guarded"
 def error_line(operator, err: BaseException) -> str:
     """The one line the user sees for ``err`` raised inside ``operator``."""
     label = getattr(operator, "bl_label", type(operator).__name__)
-    text = " ".join(str(err).split()) or type(err).__name__
     if isinstance(err, (VoiceAnimError, OSError)):
-        return f"{label}: {text}"
-    return (f"{label} failed ({type(err).__name__}: {text}); this is a bug in Voice Anim, "
+        return f"{label}: {one_line(err)}"
+    return (f"{label} failed ({one_line(err)}); this is a bug in Voice Anim, "
             f"the details are in the system console")
 
 

@@ -32,6 +32,9 @@ import bpy
 import numpy as np
 
 from ...voice_anim.errors import PlannerError
+from ...voice_anim.navigation import report as report_mod
+from ...voice_anim.navigation import simulation as navigation
+from ...voice_anim.navigation.grid import Grid
 from .. import keys
 from ..command_queue import pop_due
 from . import overlay, scene_io
@@ -49,14 +52,6 @@ from .obstacles import appear_at, delete_spawned, make_obstacle_cube
 TRACK_BEFORE = "Voice Anim: before navigation"
 ROOT_GROUP = "Root"
 NAVIGATION_PROP = "voice_anim_navigation"   # on an Action: the output of a navigation run
-
-
-def _core():
-    """The navigation core; heavy, so imported on the first run, not when the add-on loads."""
-    from ...voice_anim.navigation import distance_field as planner
-    from ...voice_anim.navigation import report
-    from ...voice_anim.navigation import simulation as navigation
-    return navigation, planner, report
 
 
 @dataclass
@@ -190,7 +185,6 @@ class SimulationSession:
                 if name in self.scene.objects]
 
     def _build_grid(self, context):
-        _, planner, _ = _core()
         settings = scene_io.nav_settings(self.scene)
         depsgraph = context.evaluated_depsgraph_get()
         self._geometry = scene_io.ground_geometry(self.scene, depsgraph, None)
@@ -200,7 +194,7 @@ class SimulationSession:
         else:
             origin, width, height = tuple(settings.grid_origin), settings.grid_width, \
                 settings.grid_height
-        grid = planner.Grid(width, height, cell_size=cell, origin=origin)
+        grid = Grid(width, height, cell_size=cell, origin=origin)
         xs, ys = scene_io.cell_centers(origin, width, height, cell)
         if self._geometry is None:
             heights = np.zeros((height, width))
@@ -215,13 +209,11 @@ class SimulationSession:
         return grid, heights
 
     def _obstacle_specs(self):
-        navigation, _, _ = _core()
         return [navigation.ObstacleSpec(name=f.name, center=f.center, size=f.size, angle=f.angle)
                 for f in scene_io.gather_obstacles(self.scene)]
 
     # -- begin --------------------------------------------------------------------------------
     def begin(self, context) -> None:
-        navigation, _, _ = _core()
         scene = self.scene
         settings = scene_io.nav_settings(scene)
         chars = scene_io.characters(scene)
@@ -300,7 +292,6 @@ class SimulationSession:
 
     # -- obstacle spans (for the run report) --------------------------------------------------
     def _span_open(self, footprint, frame) -> None:
-        _, _, report_mod = _core()
         self.obstacle_spans.append(report_mod.ObstacleSpan(
             footprint.name, footprint.center, footprint.size, footprint.angle, first_frame=frame))
 
@@ -330,7 +321,6 @@ class SimulationSession:
         obj = make_obstacle_cube(self.scene, (x, y, z + size / 2.0), size)
         obj.voice_anim.nav.spawned_by_command = True
         appear_at(obj, self.current_frame, self.scene.frame_start)
-        _, _, report_mod = _core()
         self.obstacle_spans.append(report_mod.ObstacleSpan(
             obj.name, (x, y), (size, size), 0.0, first_frame=self.current_frame))
         self.spawned.append(obj.name)
@@ -533,7 +523,6 @@ class SimulationSession:
     def run_report(self) -> list:
         """Per character: path length, arrivals, commands, closest approaches
         (:mod:`voice_anim.navigation.report`)."""
-        _, _, report_mod = _core()
         tracks = [report_mod.CharacterTrack(name, np.array(r.frames, dtype=int),
                                  np.array(r.positions, dtype=float).reshape(-1, 3),
                                  list(r.statuses), list(r.commands), states=list(r.states))

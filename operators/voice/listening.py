@@ -25,8 +25,11 @@ import json
 import math
 import os
 import queue
+import re
+import sys
 import threading
 import time
+from pathlib import Path
 
 import bpy
 from bpy.app.handlers import persistent
@@ -562,10 +565,6 @@ class DependencyCheck:
     def why_missing(module: str) -> str:
         """"<module> is not installed", or, when the extension ships that module's wheels but
         none for this Python (pocketsphinx publishes no cp314 wheel), that reason."""
-        import re
-        import sys
-        from pathlib import Path
-
         manifest = Path(__file__).resolve().parents[2] / "blender_manifest.toml"
         try:
             listed = re.findall(rf"/{module}-[^\"/]+\.whl", manifest.read_text(encoding="utf-8"))

@@ -5,7 +5,9 @@ with ``--format bvh`` never needs bpy and ``recognize`` never loads the retarget
 """
 from __future__ import annotations
 
+import atexit
 import importlib
+import os
 import sys
 
 from .. import __version__
@@ -41,3 +43,22 @@ def main(argv: list[str] | None = None) -> int:
     module = importlib.import_module(f".{COMMANDS[name][0]}", __package__)
     return int(module.main(argv[1:]) or 0)
 
+
+def exit_process(rc: int) -> None:
+    """End a ``python -m voice_anim`` process whose verb imported bpy, without finalization.
+
+    bpy 4.2 (checked on 4.2.23; 4.5 exits cleanly) segfaults (-11) after the interpreter's
+    atexit stage once any class with a Python callback on a property (``update=`` or dynamic
+    ``items=``) has been registered, even after a clean ``unregister_class``: a bare
+    PropertyGroup with ``StringProperty(update=f)`` is enough, so it is bpy's bug, not the
+    add-on's, and every add-on with such a property hits it. The crash comes after bpy's own
+    shutdown (an atexit handler), when Python frees what is left. By then the output file is
+    written and the add-on unregistered, so: flush, run the atexit handlers (Blender's exit),
+    flush again and leave with ``os._exit`` and the real exit code.
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
+    atexit._run_exitfuncs()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(rc)

@@ -16,10 +16,8 @@ and only inside :func:`main`, so ``python -m voice_anim --help`` works without i
 from __future__ import annotations
 
 import argparse
-import atexit
 import importlib
 import json
-import os
 import sys
 import traceback
 from pathlib import Path
@@ -119,35 +117,7 @@ def main(argv: list[str] | None = None) -> int:
             traceback.print_exc()
         print(f"voice_anim bake: error: {one_line(err)}", file=sys.stderr)
         rc = 1
-    if "bpy" in sys.modules and _is_cli_process():
-        exit_process(rc)
     return rc
-
-
-def _is_cli_process() -> bool:
-    """True when this process is ``python -m voice_anim`` (not a caller that imported us)."""
-    spec = getattr(sys.modules.get("__main__"), "__spec__", None)
-    return spec is not None and spec.name.endswith("voice_anim.__main__")
-
-
-def exit_process(rc: int) -> None:
-    """End a ``python -m voice_anim bake`` process that imported bpy, without finalization.
-
-    bpy 4.2 (checked on 4.2.23; 4.5 exits cleanly) segfaults (-11) after the interpreter's
-    atexit stage once any class with a Python callback on a property (``update=`` or dynamic
-    ``items=``) has been registered, even after a clean ``unregister_class``: a bare
-    PropertyGroup with ``StringProperty(update=f)`` is enough, so it is bpy's bug, not the
-    add-on's, and every add-on with such a property hits it. The crash comes after bpy's own
-    shutdown (an atexit handler), when Python frees what is left. By then the output file is
-    written and the add-on unregistered, so: flush, run the atexit handlers (Blender's exit),
-    flush again and leave with ``os._exit`` and the real exit code.
-    """
-    sys.stdout.flush()
-    sys.stderr.flush()
-    atexit._run_exitfuncs()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(rc)
 
 
 def _run(args) -> int:

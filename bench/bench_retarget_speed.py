@@ -14,7 +14,7 @@ that same file. ``--frames 0`` uses the file as it is.
     (``RetargetOptions(compute_metrics=False)``).
 (b1') the same with the fidelity metrics computed too (what the CLI does for its report).
 (b2) **ours, into Blender**: parse + retarget + IK + bulk-write one Action (51 F-curves) on the
-    same rig, plus its NLA track (``operators/retarget.py: add_clip``).
+    same rig, plus its NLA track (``operators/motion/clip_io.py: add_clip``).
 (c) **key writing alone**, the same retargeted clip written into an Action: bulk
     ``foreach_set`` (``operators/keys.py``) vs a ``pose_bone.keyframe_insert`` loop.
 
@@ -132,7 +132,7 @@ def ours_bvh(path: Path, out: Path, metrics: bool = False):
 
 
 def ours_action(bpy, path: Path, rig):
-    from voice_anim_addon.operators.motion.retarget import add_clip
+    from voice_anim_addon.operators.motion.clip_io import add_clip
     from voice_anim_addon.voice_anim.motion import bvh, retarget
     motion = bvh.read_bvh(path)
     res = retarget.retarget(motion, options=retarget.RetargetOptions(compute_metrics=False))
@@ -140,14 +140,14 @@ def ours_action(bpy, path: Path, rig):
 
 
 def keys_bulk(bpy, rig, res):
-    from voice_anim_addon.operators.motion.retarget import write_result_action
+    from voice_anim_addon.operators.motion.clip_io import write_result_action
     return write_result_action(rig, res, "bulk", 1)
 
 
 def keys_insert_loop(bpy, rig, res):
     """The slow path: set each pose bone per frame and call keyframe_insert."""
     from voice_anim_addon.operators import keys
-    from voice_anim_addon.operators.motion.retarget import pose_channels
+    from voice_anim_addon.operators.motion.clip_io import pose_channels
     action = keys.new_action("insert_loop", slot_name=rig.name)
     keys.assign_action(rig, action)
     channels = pose_channels(res, rig)
@@ -251,7 +251,7 @@ def run(args, repeat: int, path: Path, label) -> int:
     print(f"{'(c1) bulk: keyframe_points.add + foreach_set + update':66s} {t_bulk:9.3f} "
           f"{1e6 * t_bulk / n_keys:9.2f} {t_loop / t_bulk:8.1f}x")
     # where our time goes (each stage best of --repeat, same clip)
-    from voice_anim_addon.operators.motion.retarget import add_clip
+    from voice_anim_addon.operators.motion.clip_io import add_clip
     from voice_anim_addon.voice_anim.motion import bvh as bvh_mod
     opts = retarget.RetargetOptions(compute_metrics=False)
     t_parse, parsed = best_of(repeat, lambda: bvh_mod.read_bvh(path))

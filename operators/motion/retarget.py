@@ -44,8 +44,6 @@ from .clip_io import (
 )
 
 # Re-exported: bench/bench_retarget_speed.py imports these from here.
-from .clip_io import pose_channels as pose_channels
-from .clip_io import write_result_action as write_result_action
 from .props import RetargetDefaults, preset_items
 
 

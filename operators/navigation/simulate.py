@@ -22,7 +22,6 @@ from bpy.props import BoolProperty, IntProperty
 from ...voice_anim.errors import VoiceAnimError
 from . import overlay, scene_io
 from .clips import CLIP_RATE_PROP, IN_PLACE_PROP, TRACK_CLIPS
-from .clips import clip_keyword as clip_keyword  # re-exported for older callers; use clips.clip_keyword
 from .obstacles import delete_spawned
 from .session import NAVIGATION_PROP, TRACK_BEFORE, SimulationSession
 

@@ -23,10 +23,7 @@ from bpy.types import Operator
 from ...voice_anim.errors import VoiceAnimError
 from ...voice_anim.voice import download
 from ..preferences import get_preferences
-from .model_paths import (
-    default_model_path,  # noqa: F401 - re-exported for scripts and tests
-    models_dir,
-)
+from .model_paths import models_dir
 
 POLL_INTERVAL = 0.1  # seconds between progress updates on the main thread
 

@@ -393,7 +393,7 @@ def test_loading_a_file_stops_the_listener(blender, addon, wav_dir, tmp_path):
 def test_start_without_a_vosk_model_is_a_clear_error(blender, addon):
     bpy = blender
     prefs = prefs_of(bpy, addon)
-    for entry in mod(addon, "voice.model_download").models_dir().iterdir():
+    for entry in mod(addon, "voice.model_paths").models_dir().iterdir():
         shutil.rmtree(entry)
     prefs.engine = 'VOSK'
     prefs.language = 'EN'
@@ -471,7 +471,7 @@ def test_preferences_defaults(blender, addon):
 
 @pytest.fixture
 def models(blender, addon):
-    folder = mod(addon, "voice.model_download").models_dir()
+    folder = mod(addon, "voice.model_paths").models_dir()
     for entry in folder.iterdir():
         shutil.rmtree(entry)
     yield folder
@@ -520,7 +520,7 @@ def test_download_operator_good_then_bad_checksum_404_truncated(blender, addon, 
 def test_downloaded_default_model_is_found_for_vosk(blender, addon, server, models):
     bpy = blender
     prefs = prefs_of(bpy, addon)
-    dl = mod(addon, "voice.model_download")
+    paths = mod(addon, "voice.model_paths")
     voice = mod(addon, "voice.listening")
     prefs.engine = 'VOSK'
     prefs.language = 'EN'
@@ -530,7 +530,7 @@ def test_downloaded_default_model_is_found_for_vosk(blender, addon, server, mode
     prefs.model_url = server.add(f"/{name}.zip", body)
     prefs.model_sha256 = sha(body)
     assert bpy.ops.voiceanim.download_model() == {'FINISHED'}
-    assert dl.default_model_path("en") == str(models / name)
+    assert paths.default_model_path("en") == str(models / name)
     assert voice.engine_settings(prefs)["model_dir"] == str(models / name)
     assert not any("No vosk model" in p for p in voice.dependency_check.check(prefs))
 

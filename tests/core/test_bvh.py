@@ -6,7 +6,7 @@ import pytest
 
 from devtools import paths
 from voice_anim.errors import BVHError
-from voice_anim.motion import bvh
+from voice_anim.motion import bvh, bvh_writer
 from voice_anim.motion import rotations as rot
 
 MOCAP = str(paths.MOCAP)
@@ -216,9 +216,9 @@ def test_numpy_row_formatting_is_printf_text():
         ties = rng.integers(-10 ** 7, 10 ** 7, 4000) * 10 + 5  # ...5 at every digit position
         blocks += [(ties / scale).reshape(-1, 8), (rng.integers(-10 ** 9, 10 ** 9, 4000) / scale).reshape(-1, 8)]
     for block in blocks:
-        assert bvh._format_rows(block) == _printf_rows(block)
+        assert bvh_writer._format_rows(block) == _printf_rows(block)
     # another precision takes the Python path, same text as savetxt's
-    assert bvh._format_rows(np.array([[1.2341, -0.5]]), 3) == "1.23 -0.5\n"
+    assert bvh_writer._format_rows(np.array([[1.2341, -0.5]]), 3) == "1.23 -0.5\n"
 
 
 def test_written_file_is_printf_text(tmp_path):

@@ -42,8 +42,8 @@ from ..errors import BVHError
 from ..limits import MAX_BVH_BYTES, MAX_DEPTH, MAX_FPS, MAX_FRAME_TIME, MAX_FRAMES, MAX_JOINTS, check
 from . import rotations as rot
 
-# the writer's API, re-exported (_format_rows too: tests/core/test_bvh.py reads it as bvh._format_rows)
-from .bvh_writer import _format_rows, motion_to_text, write_bvh  # noqa: F401 - re-export for tests
+# the writer's API, re-exported
+from .bvh_writer import motion_to_text, write_bvh  # noqa: F401 - re-export
 from .clip import BVHJoint, Motion, motion_from_pose_arrays
 
 __all__ = ["BVHJoint", "Motion", "read_bvh", "write_bvh", "motion_to_text", "normalize", "BVHError",

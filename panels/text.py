@@ -59,10 +59,13 @@ def recorded() -> list[dict]:
     return list((_records or {}).values())
 
 
-def _record(where: str, kind: str, text: str, available: float, measured: float) -> None:
+def _record(where: str, kind: str, text: str, available: float,
+            measure: Callable[[str], float]) -> None:
+    """Keep ``text`` with its column width, measured only while recording (a redraw outside the
+    window harness measures nothing extra)."""
     if _records is not None:
         entry = {"panel": where, "kind": kind, "text": text,
-                 "available": round(available, 1), "measured": round(measured, 1)}
+                 "available": round(available, 1), "measured": round(measure(text), 1)}
         _records[(where, kind, text, entry["available"])] = entry
 
 
@@ -181,7 +184,7 @@ class Fit:
 
     def record(self, kind: str, text: str, icon: str = 'NONE') -> None:
         """Record a text Blender draws by itself (a list cell, a field) in this width."""
-        _record(self.where, kind, text, self.text_room(icon), self.measure(text))
+        _record(self.where, kind, text, self.text_room(icon), self.measure)
 
     def split_label(self, layout, text: str) -> None:
         """Record the label ``use_property_split`` draws in its label column for ``text``."""
@@ -226,7 +229,7 @@ class Fit:
             line_icon = icon if i == 0 else 'NONE'
             line_room = room if i == 0 else self.text_room(icon) if icon == 'NONE' else room
             col.label(text=line, icon=line_icon)
-            _record(self.where, "label", line, line_room, self.measure(line))
+            _record(self.where, "label", line, line_room, self.measure)
         return len(lines)
 
     def columns(self, layout, cells: list[tuple[str, str, bool]]) -> list:
@@ -245,7 +248,7 @@ class Fit:
             else:
                 cell = rest
             cell.label(text=text, icon=icon)
-            _record(self.where, "cell", text, self.text_room(icon, w), self.measure(text))
+            _record(self.where, "cell", text, self.text_room(icon, w), self.measure)
             out.append(cell)
         return out
 
@@ -259,8 +262,7 @@ class Fit:
         if label is None:
             label = data.bl_rna.properties[name].name if hasattr(data, "bl_rna") else ""
         text = f"{label}  {shown}" if label else shown
-        _record(self.where, "prop", text, self.text_room(kwargs.get("icon", 'NONE')),
-                self.measure(text))
+        _record(self.where, "prop", text, self.text_room(kwargs.get("icon", 'NONE')), self.measure)
 
 
 def text_field(layout, fit: Fit, data, name: str, placeholder: str = "",

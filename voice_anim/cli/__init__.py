@@ -9,8 +9,10 @@ import atexit
 import importlib
 import os
 import sys
+import traceback
 
 from .. import __version__
+from ..errors import one_line, stop_signals
 
 # command -> (module, one-line help). Each module exposes main(argv: list[str]) -> int.
 COMMANDS = {
@@ -62,3 +64,20 @@ def exit_process(rc: int) -> None:
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(rc)
+
+
+def run_verb(verb: str, run, args, interrupted: str = "interrupted") -> int:
+    """A verb's error boundary: ``run(args)``'s exit code; an error is one line on stderr and
+    exit 1 (the traceback too with ``args.debug``); Ctrl-C or SIGTERM prints ``interrupted``
+    and exits 130."""
+    try:
+        with stop_signals():
+            return run(args)
+    except KeyboardInterrupt:
+        print(f"voice_anim {verb}: {interrupted}", file=sys.stderr)
+        return 130
+    except Exception as err:  # the boundary: one line, a traceback only with --debug
+        if args.debug:
+            traceback.print_exc()
+        print(f"voice_anim {verb}: error: {one_line(err)}", file=sys.stderr)
+        return 1

@@ -19,11 +19,11 @@ import argparse
 import importlib
 import json
 import sys
-import traceback
 from pathlib import Path
 
-from ..errors import DependencyMissing, VoiceAnimError, one_line, stop_signals
+from ..errors import DependencyMissing, VoiceAnimError
 from ..voice.grammar import load_grammar
+from . import run_verb
 from .addon import SOURCE_MODULE, source_addon
 
 
@@ -105,19 +105,7 @@ def _enable_addon(bpy) -> tuple[str, object | None]:
 def main(argv: list[str] | None = None) -> int:
     """The bake verb: 0 when the baked file was saved; 1 for an error (one line, a traceback
     only with ``--debug``); 130 when Ctrl-C or SIGTERM stopped it (nothing saved)."""
-    args = _parser().parse_args(argv)
-    try:
-        with stop_signals():
-            rc = _run(args)
-    except KeyboardInterrupt:
-        print("voice_anim bake: interrupted; nothing was saved", file=sys.stderr)
-        rc = 130
-    except Exception as err:  # noqa: BLE001 - the boundary: one line, a traceback with --debug
-        if args.debug:
-            traceback.print_exc()
-        print(f"voice_anim bake: error: {one_line(err)}", file=sys.stderr)
-        rc = 1
-    return rc
+    return run_verb("bake", _run, _parser().parse_args(argv), "interrupted; nothing was saved")
 
 
 def _run(args) -> int:

@@ -11,8 +11,9 @@ import json
 import sys
 import traceback
 
-from ..errors import DependencyMissing, SpeechError, one_line, stop_signals
+from ..errors import DependencyMissing, SpeechError, one_line
 from ..voice import speech
+from . import run_verb
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -38,18 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     """The recognize verb: one JSON line per file read; a file that fails is one line on stderr
     and the batch goes on (exit 1 at the end); 2 for a missing engine or model; 130 when
     Ctrl-C or SIGTERM stopped it ("interrupted after N of M"). ``--debug`` adds tracebacks."""
-    args = build_parser().parse_args(argv)
-    try:
-        with stop_signals():
-            return _main(args)
-    except KeyboardInterrupt:
-        print("voice_anim recognize: interrupted", file=sys.stderr)
-        return 130
-    except Exception as err:  # noqa: BLE001 - the boundary: one line, traceback with --debug
-        if args.debug:
-            traceback.print_exc()
-        print(f"voice_anim recognize: error: {one_line(err)}", file=sys.stderr)
-        return 1
+    return run_verb("recognize", _main, build_parser().parse_args(argv))
 
 
 def _main(args) -> int:

@@ -32,11 +32,12 @@ import sys
 import time
 import traceback
 
-from ..errors import VoiceAnimError, one_line, stop_signals
+from ..errors import VoiceAnimError, one_line
 from ..limits import MAX_FPS
 from ..motion.bvh import read_bvh, write_bvh
 from ..motion.retarget import RetargetOptions, result_to_motion, retarget
 from ..motion.smpl import read_npz
+from . import run_verb
 from .addon import addon_module
 
 __all__ = ["main", "collect_inputs", "plan_outputs", "retarget_file"]
@@ -248,18 +249,7 @@ def _check_args(args) -> str:
 def main(argv: list[str] | None = None) -> int:
     """The retarget verb; one-line errors, exit 0 (all ok), 1 (some failed), 2 (bad arguments)
     or 130 (interrupted: Ctrl-C or SIGTERM, after writing the report of what was done)."""
-    args = _parser().parse_args(argv)
-    try:
-        with stop_signals():
-            return _main(args)
-    except KeyboardInterrupt:
-        print("voice_anim retarget: interrupted", file=sys.stderr)
-        return 130
-    except Exception as exc:  # the boundary: one line, a traceback only with --debug
-        if args.debug:
-            traceback.print_exc()
-        print(f"voice_anim retarget: error: {one_line(exc)}", file=sys.stderr)
-        return 1
+    return run_verb("retarget", _main, _parser().parse_args(argv))
 
 
 def _main(args) -> int:

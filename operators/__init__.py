@@ -6,6 +6,7 @@ failing register raises, after undoing what was registered so far. Every operato
 error boundary (:mod:`.boundary`) before it is registered.
 """
 from . import boundary, command_queue, preferences, properties
+from .export import performance as export_performance
 from .motion import character, retarget
 from .motion import props as props_retarget
 from .navigation import props as props_nav
@@ -27,11 +28,13 @@ _modules = (
     simulate,
     scene_setup,
     voice,
+    export_performance,
 )
 
 
 # The modules that define operators (model_download registers with the voice module).
-_operator_modules = (preferences, character, retarget, simulate, scene_setup, voice, model_download)
+_operator_modules = (preferences, character, retarget, simulate, scene_setup, voice, model_download,
+                     export_performance)
 
 
 def register():

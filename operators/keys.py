@@ -15,7 +15,9 @@ never care which Blender they run in:
   :func:`new_object_action` also makes it an object's active action, ready for keys.
 * :func:`write_fcurves` / :func:`read_fcurves` move ``(frames, values)`` arrays in and out
   (:func:`read_fcurves` samples at given frames; :func:`read_keys` / :func:`object_keys` return
-  the keys as stored); :func:`insert_key` adds one key per channel (live recording).
+  the keys as stored); :func:`write_fcurve` writes one curve with its own frames;
+  :func:`evaluate_fcurve` evaluates a curve at fractional times as Blender does (NLA strip
+  time); :func:`insert_key` adds one key per channel (live recording).
 * :func:`curve_keys` / :func:`set_key_values` read and rewrite the key values of existing
   curves in place (frames unchanged).
 * :func:`assign_action` and :func:`push_to_nla` hang an Action on an object (active action, or
@@ -38,6 +40,8 @@ __all__ = [
     "action_fcurves",
     "ensure_fcurves",
     "write_fcurves",
+    "write_fcurve",
+    "evaluate_fcurve",
     "insert_key",
     "read_fcurve",
     "read_fcurves",
@@ -160,25 +164,50 @@ def write_fcurves(action, data_path: str, index_count: int, frames, values, grou
                          f"expected index_count={index_count}")
     if not np.all(np.isfinite(values)):
         raise ValueError(f"write_fcurves({data_path!r}): values contain NaN or infinity")
+    curves = ensure_fcurves(action, data_path, index_count, group, slot)
+    for index, fcurve in enumerate(curves):
+        _fill_keys(fcurve, frames, values[:, index], interpolation)
+    return curves
+
+
+def _fill_keys(fcurve, frames: np.ndarray, values: np.ndarray, interpolation: str) -> None:
+    """Replace every key of ``fcurve`` with ``values`` at ``frames`` (two bulk ``foreach_set``)."""
     n = len(frames)
     co = np.empty((n, 2), dtype=np.float32)
     co[:, 0] = frames
-    ipo = np.full(n, INTERPOLATION[interpolation], dtype=np.int32)
-    curves = ensure_fcurves(action, data_path, index_count, group, slot)
-    for index, fcurve in enumerate(curves):
-        points = fcurve.keyframe_points
-        if len(points):
-            if hasattr(points, "clear"):
-                points.clear()
-            else:  # very old Blender: no clear()
-                for _ in range(len(points)):
-                    points.remove(points[-1], fast=True)
-        points.add(n)
-        co[:, 1] = values[:, index]
-        points.foreach_set("co", co.ravel())
-        points.foreach_set("interpolation", ipo)
-        fcurve.update()
-    return curves
+    co[:, 1] = values
+    points = fcurve.keyframe_points
+    if len(points):
+        if hasattr(points, "clear"):
+            points.clear()
+        else:  # very old Blender: no clear()
+            for _ in range(len(points)):
+                points.remove(points[-1], fast=True)
+    points.add(n)
+    points.foreach_set("co", co.ravel())
+    points.foreach_set("interpolation", np.full(n, INTERPOLATION[interpolation], dtype=np.int32))
+    fcurve.update()
+
+
+def write_fcurve(action, data_path: str, index: int, frames, values, group: str | None = None,
+                 interpolation: str = 'LINEAR', slot=None):
+    """Replace the keys of the one F-curve ``data_path[index]`` (made if missing) with ``values``
+    at ``frames`` (both ``(K,)``); unlike :func:`write_fcurves`, each channel may have its own
+    frames (a simplified bake keeps different frames per curve). Returns the F-curve."""
+    frames = np.asarray(frames, dtype=np.float64).reshape(-1)
+    values = np.asarray(values, dtype=np.float64).reshape(-1)
+    if len(values) != len(frames) or not np.all(np.isfinite(values)):
+        raise ValueError(f"write_fcurve({data_path!r}[{index}]): {len(values)} finite values "
+                         f"needed for {len(frames)} frames")
+    container = _container(action, slot)
+    fcurve = container.fcurves.find(data_path, index=index)
+    if fcurve is None:
+        fcurve = container.fcurves.new(data_path, index=index)
+        grp = _group(container, group)
+        if grp is not None:
+            fcurve.group = grp
+    _fill_keys(fcurve, frames, values, interpolation)
+    return fcurve
 
 
 def insert_key(action, data_path: str, frame: float, values, group: str | None = None, slot=None,
@@ -248,6 +277,61 @@ def read_fcurve(fcurve, frames: np.ndarray) -> np.ndarray:
     if every_frame_keyed or np.all(ipo[:-1] == INTERPOLATION['LINEAR']):
         return np.interp(frames, key_frames, key_values)  # constant extrapolation outside
     return np.array([fcurve.evaluate(float(f)) for f in frames])
+
+
+def _curve_keys(fcurve, cache: dict | None):
+    """``(key frames, key values, interpolation kind or None)`` of ``fcurve``; kind None means
+    numpy cannot evaluate it (Bezier, mixed interpolation, modifiers)."""
+    pointer = fcurve.as_pointer() if cache is not None else None
+    if pointer in (cache or {}):
+        return cache[pointer]
+    points = fcurve.keyframe_points
+    n = len(points)
+    co = np.empty(n * 2, dtype=np.float32)
+    ipo = np.empty(n, dtype=np.int32)
+    if n:
+        points.foreach_get("co", co)
+        points.foreach_get("interpolation", ipo)
+    kinds = set(ipo[:-1].tolist()) if n > 1 else {INTERPOLATION['LINEAR']}
+    numpy_kind = len(kinds) == 1 and not kinds - {INTERPOLATION['LINEAR'], INTERPOLATION['CONSTANT']}
+    kind = kinds.pop() if numpy_kind and not len(fcurve.modifiers) else None
+    found = (co[0::2].astype(np.float64), co[1::2].astype(np.float64), kind)
+    if cache is not None:
+        cache[pointer] = found
+    return found
+
+
+def evaluate_fcurve(fcurve, times, cache: dict | None = None) -> np.ndarray:
+    """``fcurve`` evaluated at any (fractional) ``times``, as Blender evaluates it.
+
+    Curves whose keys are all LINEAR or all CONSTANT (what the add-on writes) are evaluated with
+    numpy, in single precision like Blender (constant or linear extrapolation). Anything else
+    (Bezier, mixed interpolation, modifiers) falls back to ``fcurve.evaluate`` per time, which is
+    exact and slower. Unlike :func:`read_fcurve`, never assumes the times fall on keys.
+    ``cache`` (a dict kept by the caller while the curves do not change) saves reading the keys
+    of a curve again, e.g. a clip played by several strips.
+    """
+    times = np.asarray(times, dtype=np.float64).reshape(-1)
+    key_frames, key_values, kind = _curve_keys(fcurve, cache)
+    n = len(key_frames)
+    if kind is None or (n == 0 and len(fcurve.modifiers)):
+        return np.array([fcurve.evaluate(float(t)) for t in times])
+    if n == 0 or len(times) == 0:
+        return np.zeros(len(times))
+    t32 = times.astype(np.float32).astype(np.float64)
+    if kind == INTERPOLATION['CONSTANT']:
+        pos = np.clip(np.searchsorted(key_frames, t32, side='right') - 1, 0, n - 1)
+        out = key_values[pos]
+    else:
+        out = np.interp(t32, key_frames, key_values)
+    if fcurve.extrapolation == 'LINEAR' and n > 1:
+        # Blender extrapolates linearly along the first/last key's segment (linear keys).
+        lo, hi = t32 < key_frames[0], t32 > key_frames[-1]
+        slope_lo = (key_values[1] - key_values[0]) / max(key_frames[1] - key_frames[0], 1e-12)
+        slope_hi = (key_values[-1] - key_values[-2]) / max(key_frames[-1] - key_frames[-2], 1e-12)
+        out[lo] = key_values[0] + slope_lo * (t32[lo] - key_frames[0])
+        out[hi] = key_values[-1] + slope_hi * (t32[hi] - key_frames[-1])
+    return out
 
 
 def fcurve_index(action, slot=None) -> dict:

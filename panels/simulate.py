@@ -1,8 +1,10 @@
-"""The "Simulate" sub-panel: Run Live, Bake Frames, Clear Baked Keys, what the last run did."""
+"""The "Simulate" sub-panel: Run Live, Bake Frames, Clear Baked Keys, Bake Performance (with its
+options), what the last run did."""
 import json
 
 import bpy
 
+from ..operators.navigation import scene_io
 from .main import VoiceAnimPanel
 from .text import Fit
 
@@ -20,6 +22,26 @@ def report_lines(nav) -> list[str]:
                      + (f", arrived {arrived}" if arrived else "")
                      + f", {len(r.get('commands', []))} command(s)")
     return lines
+
+
+def draw_bake_performance(layout, fit, scene) -> None:
+    """Bake Performance and its options (the scene's settings, which the button uses), and
+    which characters have a baked performance."""
+    nav = scene.voice_anim.nav
+    box = layout.box()
+    inner = fit.box()
+    col = box.column()
+    col.use_property_split = True
+    col.use_property_decorate = False
+    inner.split_prop(col, nav, "performance_every_frame")
+    row = col.row()
+    row.enabled = not nav.performance_every_frame
+    inner.split_prop(row, nav, "performance_tolerance")
+    inner.split_prop(col, nav, "performance_keep_nla")
+    inner.operator(box, "voiceanim.bake_performance", "Bake Performance", 'ACTION')
+    baked = [o.name for o in scene_io.characters(scene) if o.voice_anim.nav.performance]
+    if baked:
+        inner.label(box, f"Baked: {', '.join(baked)}", icon='CHECKMARK')
 
 
 class VOICEANIM_PT_simulate(VoiceAnimPanel, bpy.types.Panel):
@@ -40,6 +62,7 @@ class VOICEANIM_PT_simulate(VoiceAnimPanel, bpy.types.Panel):
         row.prop(scene, "frame_start", text="Start")
         row.prop(scene, "frame_end", text="End")
         fit.operator(layout, "voiceanim.clear_baked", "Clear Baked Keys", 'TRASH')
+        draw_bake_performance(layout, fit, scene)
         queued = len(scene.voice_anim.commands.items)
         if queued:
             fit.label(layout, f"{queued} command(s) queued", icon='SORTTIME')

@@ -18,6 +18,8 @@ tracebacks.
 6. Writes ``demo.blend``, ``preview.gif`` (Workbench), ``contact_sheet.png``, ``paths.png``
    (top view) and ``summary.json``, and prints per character: path length, the frame it
    arrived, the commands it got, its closest approach to other characters and to obstacles.
+7. Bakes each character's performance (Bake Performance) and exports it into ``export/``: one
+   ``.glb`` (glTF 2.0) and one ``.fbx`` per character, root motion on the hips.
 
 Everything is written into a temporary folder next to ``--out`` and moved into place at the
 end: a failed run leaves the previous ``out/`` as it was.
@@ -181,11 +183,34 @@ def _run(script, work: Path, renders: int, t0: float) -> dict:
     import demo_scene
 
     summary = demo_scene.run(bpy, script, work, renders=renders, log=log)
+    summary["exports"] = export_performances(bpy, work / "export")
+    summary["outputs"] += [f"export/{f}" for e in summary["exports"] for f in e["files"]]
     bpy.ops.wm.save_as_mainfile(filepath=str(work / "demo.blend"), check_existing=False)
     summary["seconds"] = round(time.perf_counter() - t0, 1)
     (work / "summary.json").write_text(json.dumps(summary, indent=1, default=str) + "\n",
                                        encoding="utf-8")
     return summary
+
+
+def export_performances(bpy, folder: Path) -> list[dict]:
+    """Bake every character's performance and export it as .glb and .fbx into ``folder``
+    through the installed add-on (the same function as the sidebar's Export and the bake CLI's
+    ``--export``); per character the files written."""
+    import importlib
+
+    export = importlib.import_module("bl_ext.user_default.voice_anim.operators.export.performance")
+    result = bpy.ops.voiceanim.bake_performance()
+    if result != {'FINISHED'}:
+        raise RuntimeError(f"Bake Performance did not finish: {result}")
+    characters = export.characters_to_export(bpy.context, 'SCENE')
+    files = {obj.name: [] for obj in characters}
+    for fmt in ("GLB", "FBX"):
+        for obj, path in zip(characters, export.export_performance(bpy.context, characters, folder, fmt),
+                             strict=True):
+            files[obj.name].append(path.name)
+    log(f"baked and exported {len(characters)} performances: " +
+        ", ".join(f"export/{name}" for names in files.values() for name in names))
+    return [{"character": name, "files": names} for name, names in files.items()]
 
 
 if __name__ == "__main__":

@@ -5,7 +5,11 @@
   :func:`add_clip` makes it a clip of a character (Action + its own NLA track, the newest plays).
 * Reading: :func:`motion_from_armature` turns an armature in the scene and its Action into a core
   ``Motion`` (rest pose from ``bone.matrix_local``, F-curves read in bulk through ``keys``; no
-  ``frame_set`` stepping), the arrays of :meth:`voice_anim.motion.bvh.Motion.from_arrays`.
+  ``frame_set`` stepping), the arrays of :meth:`voice_anim.motion.bvh.Motion.from_arrays`;
+  :func:`object_matrices` reads an object's own channels (the root motion a navigation run or
+  Bake Performance keys) the same way, and :func:`write_armature_bvh` writes what an armature
+  plays as a BVH file with the core's writer: Y-up metres, like the CLI's output (Blender's own
+  BVH exporter writes its Z-up axes, which Blender's importer then lays flat).
 
 Axes. The core works in Y-up metres (character faces +Z); Blender in Z-up. Points convert with
 ``(x, y, z) -> (x, -z, y)`` (:data:`character.Y_UP_TO_Z_UP`). Bone-local pose rotations need no
@@ -210,7 +214,70 @@ def _bone_order(arm) -> list:
 source_action = active_clip  # what plays on a source armature is read the same way
 
 
-def motion_from_armature(obj, action=None, frames=None, frame_time: float | None = None):
+def _channel_reader(action, frames, slot=None):
+    """``read(data_path, n, default) -> (F, n)``: the action's curves at ``frames`` (bulk), or
+    ``default`` on every frame where the action has no curve (or there is no action)."""
+    curves = keys.fcurve_index(action, slot) if action is not None else {}
+    F = len(frames)
+
+    def read(data_path, n, default):
+        v = None
+        if action is not None:
+            v = keys.read_fcurves(action, data_path, n, frames, default, slot, curves)
+        return np.tile(np.asarray(default, dtype=np.float64), (F, 1)) if v is None else v
+    return read
+
+
+def _rotation_quaternions(read, owner, prefix: str) -> np.ndarray:
+    """(F, 4) rotations of ``owner`` (an object or a pose bone) in its ``rotation_mode``."""
+    _, _, _, rot, _ = core()
+    mode = owner.rotation_mode
+    if mode == 'QUATERNION':
+        return rot.qnormalize(read(prefix + "rotation_quaternion", 4, tuple(owner.rotation_quaternion)))
+    if mode == 'AXIS_ANGLE':
+        v = read(prefix + "rotation_axis_angle", 4, tuple(owner.rotation_axis_angle))
+        return rot.qfrom_axis_angle(v[:, 1:], v[:, 0])
+    v = read(prefix + "rotation_euler", 3, tuple(owner.rotation_euler))
+    return rot.qfrom_euler(v[:, ["XYZ".index(a) for a in mode]], mode)
+
+
+def object_matrices(obj, action, frames) -> np.ndarray:
+    """(F, 4, 4) world matrices of ``obj`` playing its own channels from ``action`` at
+    ``frames`` (bulk reads): location, rotation in its ``rotation_mode`` and scale; a channel
+    the action does not key keeps the object's current value. A parent (and the parent
+    inverse) is taken as it is now."""
+    _, _, _, rot, _ = core()
+    frames = np.asarray(frames, dtype=np.float64).reshape(-1)
+    read = _channel_reader(action, frames, keys.object_slot(obj, action) if action is not None else None)
+    basis = np.zeros((len(frames), 4, 4))
+    basis[:, :3, :3] = rot.qto_matrix(_rotation_quaternions(read, obj, "")) \
+        * read("scale", 3, tuple(obj.scale))[:, None, :]
+    basis[:, :3, 3] = read("location", 3, tuple(obj.location))
+    basis[:, 3, 3] = 1.0
+    parent = np.array(obj.matrix_world) @ np.linalg.inv(np.array(obj.matrix_basis))
+    return parent @ basis
+
+
+def _uniform_scale(matrix) -> float:
+    """The uniform scale of a 4x4 (or 3x3) matrix (the cube root of its determinant)."""
+    return float(abs(np.linalg.det(np.asarray(matrix)[:3, :3])) ** (1.0 / 3.0))
+
+
+def _pose_bases(obj, bones, action, frames) -> tuple[np.ndarray, np.ndarray]:
+    """Pose rotations (F, J, 4) and locations (F, J, 3) of ``bones`` from ``action``."""
+    read = _channel_reader(action, frames, keys.object_slot(obj, action) if action is not None else None)
+    F, J = len(frames), len(bones)
+    basis, loc = np.empty((F, J, 4)), np.zeros((F, J, 3))
+    for i, bone in enumerate(bones):
+        pb = obj.pose.bones[bone.name]
+        prefix = f'pose.bones["{bone.name}"].'
+        basis[:, i] = _rotation_quaternions(read, pb, prefix)
+        loc[:, i] = read(prefix + "location", 3, tuple(pb.location))
+    return basis, loc
+
+
+def motion_from_armature(obj, action=None, frames=None, frame_time: float | None = None,
+                         object_motion=None):
     """A core ``Motion`` of armature ``obj`` playing ``action`` at ``frames`` (bulk reads).
 
     Rest: ``bone.matrix_local`` through the object's world matrix, converted to Y-up. A BVH-style
@@ -218,6 +285,10 @@ def motion_from_armature(obj, action=None, frames=None, frame_time: float | None
     then world, then Y-up: ``W``) and pose basis ``B`` is ``W B W^-1``; the root's position is
     its pose head ``head + R loc``. Bones other than the root with location curves become full
     position channels (``offset + R loc``), as in the Bandai-Namco files.
+
+    ``object_motion`` (F, 4, 4): the object's world matrix on every frame (root motion keyed on
+    the object, :func:`object_matrices`). The rest is then the armature's own (at the object's
+    uniform scale) and each frame's object rotation and translation go onto the root joint.
     """
     bvh, _, _, rot, _ = core()
     arm = obj.data
@@ -225,7 +296,10 @@ def motion_from_armature(obj, action=None, frames=None, frame_time: float | None
     names = [b.name for b in bones]
     index = {n: i for i, n in enumerate(names)}
     parents = np.array([index[b.parent.name] if b.parent else -1 for b in bones], dtype=np.int64)
-    world = np.array(obj.matrix_world)
+    if object_motion is None:
+        world = np.array(obj.matrix_world)
+    else:
+        world = np.diag([_uniform_scale(object_motion[0])] * 3 + [1.0])
     to_core = Z_UP_TO_Y_UP @ world[:3, :3]  # Blender armature space -> core world axes (scaled)
     sx = np.linalg.norm(world[:3, :3], axis=0)
     to_core_rot = Z_UP_TO_Y_UP @ (world[:3, :3] / sx)  # rotation only
@@ -249,40 +323,11 @@ def motion_from_armature(obj, action=None, frames=None, frame_time: float | None
         else:
             frames = np.array([float(bpy.context.scene.frame_current)])
     frames = np.asarray(frames, dtype=np.float64)
-    F, J = len(frames), len(bones)
     W = np.einsum("ij,bjk->bik", to_core_rot, rest_rot)  # (J,3,3): bone rest frame in core axes
     Wq = rot.qfrom_matrix(W)
-    slot = keys.object_slot(obj, action) if action is not None else None
-    curves = keys.fcurve_index(action, slot) if action is not None else {}
-    local_q = np.empty((F, J, 4))
-    loc = np.zeros((F, J, 3))
-    moving = np.zeros(J, bool)
-    for i, bone in enumerate(bones):
-        pb = obj.pose.bones[bone.name]
-        path = f'pose.bones["{bone.name}"]'
-        mode = pb.rotation_mode
-
-        def read(prop, n, default, path=path):
-            if action is None:
-                return None
-            return keys.read_fcurves(action, f"{path}.{prop}", n, frames, default, slot, curves)
-
-        if mode == 'QUATERNION':
-            v = read("rotation_quaternion", 4, tuple(pb.rotation_quaternion))
-            basis = np.tile(tuple(pb.rotation_quaternion), (F, 1)) if v is None else rot.qnormalize(v)
-        elif mode == 'AXIS_ANGLE':
-            v = read("rotation_axis_angle", 4, tuple(pb.rotation_axis_angle))
-            v = np.tile(tuple(pb.rotation_axis_angle), (F, 1)) if v is None else v
-            basis = rot.qfrom_axis_angle(v[:, 1:], v[:, 0])
-        else:
-            v = read("rotation_euler", 3, tuple(pb.rotation_euler))
-            v = np.tile(tuple(pb.rotation_euler), (F, 1)) if v is None else v
-            basis = rot.qfrom_euler(v[:, ["XYZ".index(a) for a in mode]], mode)
-        local_q[:, i] = rot.qmul(rot.qmul(Wq[i], basis), rot.qconj(Wq[i]))
-        lv = read("location", 3, tuple(pb.location))
-        lv = np.tile(tuple(pb.location), (F, 1)) if lv is None else lv
-        loc[:, i] = lv
-        moving[i] = np.abs(lv).max() > 1e-9
+    basis, loc = _pose_bases(obj, bones, action, frames)
+    local_q = rot.qmul(rot.qmul(Wq[None], basis), rot.qconj(Wq)[None])
+    moving = np.abs(loc).max(axis=(0, 2)) > 1e-9
     # bone-local location -> core axes (scaled by the object's scale through to_core)
     loc_core = np.einsum("ij,bjk,fbk->fbi", to_core, rest_rot, loc)
     roots = np.flatnonzero(parents < 0)
@@ -291,9 +336,37 @@ def motion_from_armature(obj, action=None, frames=None, frame_time: float | None
     if moving[parents >= 0].any():
         positions = offsets[None] + loc_core
         positions[:, roots] = heads[roots][None] + loc_core[:, roots]
+    if object_motion is not None:
+        root_pos, positions = _onto_roots(object_motion, roots, heads, loc_core, local_q, positions)
     if frame_time is None:
         frame_time = 1.0 / scene_fps(bpy.context.scene)
     return bvh.Motion.from_arrays(names, parents, offsets, local_q, root_pos, frame_time,
                                   end_sites=end_sites, positions=positions,
                                   path=f"armature {obj.name}")
 
+
+def _onto_roots(object_motion, roots, heads, loc_core, local_q, positions):
+    """Put the object's per-frame rotation and translation onto the root joints (in place for
+    ``local_q``); the new root positions (of the first root) and ``positions``."""
+    _, _, _, rot, _ = core()
+    m = np.asarray(object_motion, dtype=np.float64)
+    r = m[:, :3, :3] / np.linalg.norm(m[:, :3, :3], axis=1, keepdims=True)
+    r_core = Z_UP_TO_Y_UP @ r @ Z_UP_TO_Y_UP.T            # the rotation in core axes
+    t_core = m[:, :3, 3] @ Z_UP_TO_Y_UP.T
+    q = rot.qfrom_matrix(r_core)
+    moved = {}
+    for j in roots:
+        p = heads[j] + loc_core[:, j]
+        moved[j] = np.einsum("fij,fj->fi", r_core, p) + t_core
+        local_q[:, j] = rot.qmul(q, local_q[:, j])
+        if positions is not None:
+            positions[:, j] = moved[j]
+    return moved[roots[0]], positions
+
+
+def write_armature_bvh(path, obj, action, frames, object_motion=None) -> str:
+    """Write what armature ``obj`` plays from ``action`` at ``frames`` as a BVH file with the
+    core's writer (atomic): Y-up, metres, the scene's frame time. Returns the path."""
+    from ...voice_anim.motion.bvh_writer import write_bvh
+    motion = motion_from_armature(obj, action, frames, object_motion=object_motion)
+    return write_bvh(path, motion)

@@ -87,6 +87,10 @@ class NavObjectSettings(PropertyGroup):
         name="Spawned by Command",
         description="This obstacle was created by an 'add obstacle' command during a run",
         default=False)
+    performance: PointerProperty(
+        type=bpy.types.Action, name="Baked Performance",
+        description="Baked performance action: root motion and the clips of the last run, "
+                    "flattened into one action by Bake Performance (Clear Baked Keys removes it)")
 
 
 def _character_index_get(self) -> int:
@@ -191,6 +195,22 @@ class NavSceneSettings(PropertyGroup):
         type=bpy.types.Collection, name="Targets",
         description="Objects in this collection are places to go (\"go to <name>\"; the one "
                     "named Target is \"the target\"); empty: the \"Voice Anim Targets\" collection")
+    performance_every_frame: BoolProperty(
+        name="Key Every Frame",
+        description="Bake Performance: key every frame of the range (else only the keys that "
+                    "matter: the fewest keys that stay within Tolerance of every frame)",
+        default=True)
+    performance_tolerance: FloatProperty(
+        name="Tolerance",
+        description="Bake Performance without Key Every Frame: every baked channel, played "
+                    "from the kept keys, stays within this of the every-frame bake on every frame "
+                    "(metres for locations, radians for Euler angles, units for quaternions)",
+        default=1e-3, min=1e-5, max=0.5, precision=4, step=0.01)
+    performance_keep_nla: BoolProperty(
+        name="Keep NLA Clips",
+        description="Bake Performance: keep the clip tracks and the run's root action (muted), "
+                    "so Clear Baked Keys brings the NLA playback back; off: remove them",
+        default=True)
     last_report: StringProperty(
         name="Last Run", description="Summary of the last Simulate or Bake run", default="")
     run_report: StringProperty(

@@ -7,7 +7,9 @@ the characters' roots, lay out the clip strips; ``restore()`` on cancel).
 (template operator_modal_timer: ESC/right-click cancels and restores, other events pass through,
 work per tick is capped by the scene's frame budget). ``VOICEANIM_OT_bake_simulation`` drives the
 same session frame by frame with no window, which is how headless runs and tests use it.
-Restore Action Before Run and Clear Baked Keys undo what runs left on the characters.
+``VOICEANIM_OT_bake_performance`` flattens a run into one action per character
+(:mod:`.bake_performance`). Restore Action Before Run and Clear Baked Keys undo what runs and
+bakes left on the characters (a baked performance first, then the run).
 
 Nothing keyed before a run is destroyed (see :mod:`session`); the operators are REGISTER/UNDO,
 so undo brings everything back too.
@@ -17,9 +19,10 @@ from __future__ import annotations
 import time
 
 import bpy
-from bpy.props import BoolProperty, IntProperty
+from bpy.props import BoolProperty, FloatProperty, IntProperty
 
 from ...voice_anim.errors import VoiceAnimError
+from . import bake_performance as performance
 from . import overlay, scene_io
 from .clips import CLIP_RATE_PROP, IN_PLACE_PROP, TRACK_CLIPS
 from .obstacles import delete_spawned
@@ -56,6 +59,11 @@ def _report_messages(operator, session) -> None:
         operator.report({'INFO'}, message)
 
 
+def unbake_all(objects) -> int:
+    """Take back the baked performances of ``objects`` (the NLA playback comes back); how many."""
+    return sum(performance.unbake(obj) is not None for obj in objects)
+
+
 class VOICEANIM_OT_bake_simulation(bpy.types.Operator):
     """Run the navigation simulation frame by frame over the scene range and key every character's
     root (works headless; the same stepping as Simulate Characters)"""
@@ -82,6 +90,7 @@ class VOICEANIM_OT_bake_simulation(bpy.types.Operator):
             self.report({'ERROR'}, "Bake Simulation: no characters. Add one with Add Voice Anim "
                                    "Character, or tick Navigating Character on an armature/empty")
             return {'CANCELLED'}
+        unbake_all(scene_io.characters(scene))   # a new run replaces what was baked from the last
         session = SimulationSession(scene, live=False)
         before = {a.name for a in bpy.data.actions}
         wm = context.window_manager
@@ -141,6 +150,7 @@ class VOICEANIM_OT_simulate(bpy.types.Operator):
             self.report({'ERROR'}, "Simulate: no characters. Add one with Add Voice Anim "
                                    "Character, or tick Navigating Character on an armature/empty")
             return {'CANCELLED'}
+        unbake_all(scene_io.characters(scene))
         self._session = SimulationSession(scene, live=True)
         self._actions_before = {a.name for a in bpy.data.actions}
         try:
@@ -213,6 +223,7 @@ class VOICEANIM_OT_restore_previous_action(bpy.types.Operator):
     def execute(self, context):
         count = 0
         for obj in context.selected_objects:
+            performance.unbake(obj)
             name = obj.voice_anim.nav.previous_action
             action = bpy.data.actions.get(name) if name else None
             if action is None or obj.animation_data is None:
@@ -228,13 +239,29 @@ class VOICEANIM_OT_restore_previous_action(bpy.types.Operator):
         return {'FINISHED'}
 
 
+def clear_performance(obj) -> bool:
+    """Take back ``obj``'s baked performance: the NLA playback of the run comes back. With the
+    NLA replaced at bake time there is nothing to come back to, so the run is cleared too
+    (:func:`clear_baked`). True when there was a performance."""
+    taken = performance.unbake(obj)
+    if taken is None:
+        return False
+    _, state = taken
+    if not state.get("source") and not any(
+            t.name in TRACK_CLIPS for t in (obj.animation_data.nla_tracks if obj.animation_data
+                                            else ())):
+        clear_baked(obj)
+    return True
+
+
 def clear_baked(obj) -> bool:
-    """Remove what navigation runs keyed on ``obj``: its run action and the clip strips; give it
-    back the action it had before the first run. True when there was something to clear."""
+    """Remove what navigation runs keyed on ``obj``: its baked performance, its run action and
+    the clip strips; give it back the action it had before the first run. True when there was
+    something to clear."""
+    cleared = performance.unbake(obj) is not None
     anim = obj.animation_data
     if anim is None:
-        return False
-    cleared = False
+        return cleared
     ours = anim.action if anim.action is not None and anim.action.get(NAVIGATION_PROP) \
         else None
     for track in list(anim.nla_tracks):
@@ -260,9 +287,10 @@ def clear_baked(obj) -> bool:
 
 
 class VOICEANIM_OT_clear_baked(bpy.types.Operator):
-    """Remove the keys and clip strips of the last Simulate or Bake run from the characters
-    (their earlier actions come back), the obstacles that commands added during the run, and the
-    built-in clips the runs loaded that nothing else uses"""
+    """Take back the last bake, one step at a time: a baked performance first (the run's NLA
+    clips play again), else the keys and clip strips of the last Simulate or Bake run (the
+    characters' earlier actions come back), the obstacles that commands added during the run,
+    and the built-in clips the runs loaded that nothing else uses"""
 
     bl_idname = "voiceanim.clear_baked"
     bl_label = "Clear Baked Keys"
@@ -280,6 +308,13 @@ class VOICEANIM_OT_clear_baked(bpy.types.Operator):
         chars = scene_io.characters(scene)
         if self.only_selected:
             chars = [o for o in chars if o.select_get()]
+        baked = [o for o in chars if performance.has_performance(o)]
+        if baked:
+            count = sum(clear_performance(obj) for obj in baked)
+            self.report({'INFO'}, f"took back the baked performance of {count} character(s): "
+                                  f"the run plays from its NLA clips again (Clear Baked Keys "
+                                  f"once more clears the run)")
+            return {'FINISHED'}
         count = sum(clear_baked(obj) for obj in chars)
         clips = remove_run_actions() if not self.only_selected else 0
         removed = 0
@@ -298,8 +333,82 @@ class VOICEANIM_OT_clear_baked(bpy.types.Operator):
         return {'FINISHED'}
 
 
+class VOICEANIM_OT_bake_performance(bpy.types.Operator):
+    """Flatten each character's run (root motion and the stride-matched clips with their
+    blends) into one action on the rig, for export. Key Every Frame off keeps only the keys that
+    matter: every channel stays within Tolerance of the every-frame bake on every frame (metres
+    for locations, radians for angles). Clear Baked Keys takes it back"""
+
+    bl_idname = "voiceanim.bake_performance"
+    bl_label = "Bake Performance"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    only_selected: BoolProperty(name="Only Selected",
+                                description="Bake the selected characters only (else all "
+                                            "characters of the scene)", default=False)
+    use_scene_range: BoolProperty(name="Scene Range",
+                                  description="Bake the scene's frame range (else Start..End)",
+                                  default=True)
+    frame_start: IntProperty(name="Start", description="First frame to bake", default=1)
+    frame_end: IntProperty(name="End", description="Last frame to bake", default=250)
+    every_frame: BoolProperty(name="Key Every Frame",
+                              description="Key every frame (else only the keys that matter, "
+                                          "within Tolerance); default: the Simulate panel's "
+                                          "setting", default=True)
+    tolerance: FloatProperty(name="Tolerance",
+                             description="Without Key Every Frame: the most any baked channel "
+                                         "may differ from the every-frame bake on any frame "
+                                         "(metres, radians); default: the Simulate panel's "
+                                         "setting", default=performance.DEFAULT_TOLERANCE,
+                             min=1e-5, max=0.5, precision=4, step=0.01)
+    keep_nla: BoolProperty(name="Keep NLA Clips",
+                           description="Keep the clip tracks and the run's root action (muted) "
+                                       "so Clear Baked Keys brings the NLA playback back; off: "
+                                       "remove them; default: the Simulate panel's setting",
+                           default=True)
+
+    def _option(self, context, name: str, scene_name: str):
+        """The operator's own value when the caller set it, else the Simulate panel's."""
+        if self.properties.is_property_set(name):
+            return getattr(self, name)
+        value = getattr(scene_io.nav_settings(context.scene), scene_name)
+        setattr(self, name, value)   # the redo panel shows (and a redo reuses) what was used
+        return value
+
+    def execute(self, context):
+        scene = context.scene
+        start, end = (scene.frame_start, scene.frame_end) if self.use_scene_range \
+            else (self.frame_start, self.frame_end)
+        chars = scene_io.characters(scene)
+        if self.only_selected:
+            chars = [o for o in chars if o.select_get()]
+        ready = [o for o in chars if performance.can_bake(o)]
+        if not ready:
+            self.report({'ERROR'}, "Bake Performance: no character has a run to bake; run Bake "
+                                   "Frames (or Run Live) first" if chars else
+                        "Bake Performance: no characters" + (" selected" if self.only_selected
+                                                             else ""))
+            return {'CANCELLED'}
+        try:
+            baked = performance.bake_performance(
+                context, ready, start, end,
+                every_frame=self._option(context, "every_frame", "performance_every_frame"),
+                tolerance=self._option(context, "tolerance", "performance_tolerance"),
+                keep_nla=self._option(context, "keep_nla", "performance_keep_nla"))
+        except ValueError as err:
+            self.report({'ERROR'}, str(err))
+            return {'CANCELLED'}
+        skipped = [o.name for o in chars if o not in ready]
+        count = sum(performance.key_count(o.voice_anim.nav.performance) for o in baked)
+        self.report({'INFO'}, f"baked the performance of {len(baked)} character(s), frames "
+                              f"{start}-{end}, {count} keys"
+                              + (f"; nothing to bake on {', '.join(skipped)}" if skipped else ""))
+        return {'FINISHED'}
+
+
 classes = (VOICEANIM_OT_bake_simulation, VOICEANIM_OT_simulate,
-           VOICEANIM_OT_restore_previous_action, VOICEANIM_OT_clear_baked)
+           VOICEANIM_OT_restore_previous_action, VOICEANIM_OT_clear_baked,
+           VOICEANIM_OT_bake_performance)
 _register_classes, _unregister_classes = bpy.utils.register_classes_factory(classes)
 
 

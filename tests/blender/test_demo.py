@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -15,6 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from devtools.paths import ROOT
+from tests.support.gltf import glb_animation_times, validate_glb
 from voice_anim.motion import library
 from voice_anim.scenario import ScriptError, load_script, parse_script
 
@@ -194,6 +196,29 @@ def test_demo_writes_every_output_and_replaces_out(demo_run):
         assert line in stdout
     heard = [c for c in summary["commands"] if c.get("recognized")]
     assert len(heard) >= len(summary["commands"]) // 2   # the real engine hears most of them
+
+
+def test_demo_exports_a_glb_and_an_fbx_per_character(demo_run):
+    """out/export/: per character a .glb that the Khronos validator passes with zero errors, with
+    one animation named after the character over the whole take, and an .fbx with one take
+    named after it."""
+    out, stdout = demo_run
+    summary = json.loads((out / "summary.json").read_text())
+    names = [c["name"] for c in summary["characters"]]
+    assert sorted(p.name for p in (out / "export").iterdir()) == sorted(
+        f"{n}.{ext}" for n in names for ext in ("glb", "fbx"))
+    assert [e["character"] for e in summary["exports"]] == names
+    assert "baked and exported 3 performances" in stdout
+    for name in names:
+        glb = out / "export" / f"{name}.glb"
+        issues = validate_glb(glb)
+        assert issues["numErrors"] == 0, [m for m in issues["messages"] if m["severity"] == 0][:5]
+        [(anim, count, first, last)] = glb_animation_times(glb)
+        assert anim == name and count == summary["frames"]
+        assert first == pytest.approx(1 / summary["fps"], abs=1e-5)
+        assert last == pytest.approx(summary["frames"] / summary["fps"], abs=1e-5)
+        stacks = re.findall(rb"([^\x00-\x1f]+)\x00\x01AnimStack", (out / "export" / f"{name}.fbx").read_bytes())
+        assert stacks == [name.encode()]
 
 
 def _bvh_free_check_blend(blend: Path) -> dict:

@@ -332,13 +332,18 @@ def test_bake_keeps_previous_keys_and_undo_of_commands(blender, addon):
     parked = [t for t in walker.animation_data.nla_tracks if t.name.startswith(sim_mod.session.TRACK_BEFORE)]
     assert len(parked) == 1 and parked[0].strips[0].action is previous
     assert walker.voice_anim.nav.previous_action == previous.name
-    # ... and it comes back with one click
+    # the user's action is never part of a baked performance (its track stays muted)
+    assert bpy.ops.voiceanim.bake_performance() == {'FINISHED'}
+    assert walker.voice_anim.nav.performance is not None
+    # ... and it comes back with one click, the performance taken back with the run
     for obj in bpy.context.selected_objects:
         obj.select_set(False)
     walker.select_set(True)
     with bpy.context.temp_override(selected_objects=[walker]):
         assert bpy.ops.voiceanim.restore_previous_action() == {'FINISHED'}
     assert walker.animation_data.action is previous
+    assert walker.voice_anim.nav.performance is None
+    assert not [a for a in bpy.data.actions if a.get("voice_anim_performance")]
 
 
 def test_cli_bake_writes_a_new_file_and_never_the_input(blender, addon, tmp_path):

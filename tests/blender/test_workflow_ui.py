@@ -15,7 +15,7 @@ from tests.support.ui_check import CheckingLayout, draw
 
 # what a UIList instance carries (UI_UL_list.bitflag_filter_item); none exists without a window
 UL_SELF = SimpleNamespace(bitflag_filter_item=1 << 30)
-WORKFLOW = ["Characters", "Motion Library", "Scene", "Voice", "Simulate"]
+WORKFLOW = ["Characters", "Motion Library", "Scene", "Voice", "Simulate", "Export"]
 
 
 def _mod(addon, name):

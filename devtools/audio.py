@@ -1,6 +1,8 @@
 """Real test audio: espeak-ng synthesis, noise, and the Speech Commands clips.
 
-Used by the speech tests and by ``bench/bench_speech.py`` and ``bench/bench_voice_blender.py``.
+Used by the speech tests, by ``bench/bench_voice_blender.py`` and the latency part of
+``bench/bench_speech.py``, and by ``devtools/speech_corpus.py`` (the evaluation corpus: more
+synthesizers, babble noise, near-misses, real speech, and the tuning / report split).
 Synthesized WAVs are cached in a temp folder per user (``VOICE_ANIM_AUDIO_CACHE`` overrides it),
 keyed by text, voice, speed, noise and seed, so a session synthesizes each utterance once. Every
 file is 16 kHz mono int16 with silence around the speech, like a push-to-talk or VAD segment.

@@ -10,6 +10,7 @@ correction, unscaled root, no IK). Also the time of parse + retarget + IK + BVH 
 non-humanoid refusal (the crab), and per file the worst frame of its
 worst bone (``metrics``' ``bone_dir_worst_by_joint``: bone@frame degrees). First it times parse +
 retarget + IK + write on a 5,000-frame CMU clip. --quick runs one file per convention and one timing repeat.
+At the end: the totals per convention (folder) and, per rig bone, its worst frame over the corpus.
 """
 from __future__ import annotations
 
@@ -113,7 +114,7 @@ def main(argv=None) -> int:
            f"{'twist':>5} {'ok':>3}")
     print(hdr)
     print("-" * len(hdr))
-    rows, nrows, refused = [], [], []
+    rows, nrows, refused, named = [], [], [], []
     tmp = tempfile.mkdtemp(prefix="bench_rt_")
     for f in files:
         rel = os.path.relpath(f, args.mocap)
@@ -131,6 +132,7 @@ def main(argv=None) -> int:
         nv = naive(motion).metrics
         rows.append(mt)
         nrows.append(nv)
+        named.append((rel, mt))
 
         def fmt(x):
             return (f"{x['bone_dir_mean_deg']:5.2f} {x['bone_dir_p95_deg']:5.1f} {100 * x['skate_share']:5.1f}% "
@@ -166,7 +168,37 @@ def main(argv=None) -> int:
     print(f"refused (non-humanoid): {len(refused)}")
     for rel, msg in refused:
         print(f"  {rel}: {msg}")
+    per_convention(named, refused)
+    worst_per_bone(named)
     return 0
+
+
+def per_convention(named, refused) -> None:
+    """Frame-weighted mean, worst-file p95, unsatisfactory and refused files per folder."""
+    print()
+    print(f"PER CONVENTION  {'folder':22} {'files':>5} {'mean':>6} {'worst p95':>9} {'unsat':>5} {'refused':>7}")
+    folders = sorted({rel.split(os.sep)[0] for rel, _ in named} | {rel.split(os.sep)[0] for rel, _ in refused})
+    for folder in folders:
+        ms = [mt for rel, mt in named if rel.split(os.sep)[0] == folder]
+        n_ref = sum(rel.split(os.sep)[0] == folder for rel, _ in refused)
+        if ms:
+            mean = np.average([m["bone_dir_mean_deg"] for m in ms], weights=[m["frames"] for m in ms])
+            p95 = max(m["bone_dir_p95_deg"] for m in ms)
+            bad = sum(not m["satisfactory"] for m in ms)
+            print(f"{'':16}{folder:22} {len(ms):5d} {mean:6.2f} {p95:9.1f} {bad:5d} {n_ref:7d}")
+        else:
+            print(f"{'':16}{folder:22} {0:5d} {'-':>6} {'-':>9} {'-':>5} {n_ref:7d}")
+
+
+def worst_per_bone(named) -> None:
+    """Per rig bone, the worst frame over the corpus (file@frame, degrees) and its mean error."""
+    print()
+    print(f"WORST FRAME PER BONE  {'bone':16} {'deg':>6}  {'file@frame':50} {'mean over files':>15}")
+    for bone in RIG.names:
+        rel, mt = max(named, key=lambda rm: rm[1]["bone_dir_worst_by_joint"][bone]["deg"])
+        w = mt["bone_dir_worst_by_joint"][bone]
+        mean = np.mean([m["bone_dir_mean_by_joint"][bone] for _, m in named])
+        print(f"{'':22}{bone:16} {w['deg']:6.1f}  {rel + '@' + str(w['frame']):50} {mean:15.2f}")
 
 
 if __name__ == "__main__":

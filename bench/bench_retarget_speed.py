@@ -23,7 +23,8 @@ the rig before the clock starts (the rig is common to both routes); the
 baseline's rig has no Limit Rotation constraints, so its bake evaluates only the 17 copy
 constraints (the conservative choice: it makes the baseline faster, never ours). Each
 timing is the best of ``--repeat`` runs (the machine is shared; best-of is the least noisy).
-Ratios are baseline seconds / our seconds; the goals are >= 10x for (a)/(b1) and for (c).
+Ratios are baseline seconds / our seconds; the goals are >= 15x for (a)/(b1) (issue 14, long
+CMU takes) and >= 10x for (c).
 
     ./run python bench/bench_retarget_speed.py            # full run
     ./run python bench/bench_retarget_speed.py --quick    # smoke run on a short clip
@@ -272,11 +273,12 @@ def run(args, repeat: int, path: Path, label) -> int:
                        ("add_clip (bulk keys into a new Action + NLA track)", t_clip)):
         print(f"{label:66s} {sec:9.3f} {1000 * sec / frames:9.3f}")
     print()
-    goal = lambda r: "met" if r >= 10 else "NOT met"  # noqa: E731
-    print(f"goal parse+retarget+IK+BVH >= 10x Blender's route: {t_blender / t_b1:.1f}x -> {goal(t_blender / t_b1)}")
+    goal = lambda r, x=15: "met" if r >= x else "NOT met"  # noqa: E731
+    print(f"goal parse+retarget+IK+BVH >= 15x Blender's route: {t_blender / t_b1:.1f}x -> {goal(t_blender / t_b1)}")
     print(f"     (with the metrics, as the CLI: {t_blender / t_b1m:.1f}x; "
           f"into a Blender Action: {t_blender / t_b2:.1f}x -> {goal(t_blender / t_b2)})")
-    print(f"goal bulk keys >= 10x keyframe_insert loop:        {t_loop / t_bulk:.1f}x -> {goal(t_loop / t_bulk)}")
+    print(f"goal bulk keys >= 10x keyframe_insert loop:        {t_loop / t_bulk:.1f}x -> "
+          f"{goal(t_loop / t_bulk, 10)}")
     if path.stat().st_size < 1_000_000:
         print("note: the speed goal is defined on a CMU file over 1 MB; this clip is smaller "
               "(smoke run), where fixed costs dominate")

@@ -41,6 +41,7 @@ from .clip_io import (
     scene_fps,
     set_scene_fps,
     source_action,
+    write_armature_bvh,
 )
 
 # Re-exported: bench/bench_retarget_speed.py imports these from here.
@@ -494,7 +495,7 @@ class _ClipExport:
 
 
 class VOICEANIM_OT_export_clip_bvh(_ClipExport, Operator, ExportHelper):
-    """Export the active character's current clip as BVH with Blender's BVH exporter"""
+    """Export the active character's current clip as BVH: the 16 joints, Y-up, metres (as the CLI writes)"""
 
     bl_idname = "voiceanim.export_clip_bvh"
     bl_label = "Export Clip as BVH"
@@ -506,8 +507,10 @@ class VOICEANIM_OT_export_clip_bvh(_ClipExport, Operator, ExportHelper):
     exporter = "BVH"
 
     def export(self, path: str, lo: int, hi: int):
-        return bpy.ops.export_anim.bvh(filepath=path, frame_start=lo, frame_end=hi,
-                                       root_transform_only=True)
+        # the core's writer, Y-up (Blender's BVH exporter writes Z-up, which its importer lays flat)
+        obj = bpy.context.active_object
+        write_armature_bvh(path, obj, obj.animation_data.action, range(lo, hi + 1))
+        return {'FINISHED'}
 
 
 class VOICEANIM_OT_export_clip_fbx(_ClipExport, Operator, ExportHelper):

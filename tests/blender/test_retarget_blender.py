@@ -343,8 +343,8 @@ def test_export_clip_bvh_and_fbx(blender, mocap, tmp_path):
     m = bvh.read_bvh(out)
     assert m.names == list(RIG.names) and m.n_frames == 129
     res = retarget.retarget(bvh.read_bvh(mocap / RUN))
-    # Blender's exporter writes Z-up armature space: convert the core's positions the same way
-    pos = bvh.normalize(m, units="m", up="Z").world_positions()
+    # the core's writer: Y-up metres, the core's own world (Blender's exporter wrote Z-up)
+    pos = m.world_positions()
     np.testing.assert_allclose(pos[64], res.world_positions[64], atol=2e-3)
     fbx = tmp_path / "clip.fbx"
     assert bpy.ops.voiceanim.export_clip_fbx(filepath=str(fbx)) == {'FINISHED'}

@@ -187,6 +187,38 @@ def test_frame_parsing_fast_paths_agree_with_python_floats():
         bvh.read_bvh(head + " ".join(["0"] * (n - 1)) + " #1\n")
 
 
+def test_decimal_table_gives_python_float_values_or_declines():
+    """The vectorized fixed-point reader equals float() bit for bit (-0.0 included) on random
+    rows of every token shape it takes, and declines (None) whatever it does not take, so the
+    caller reads those with numpy's reader and the exact path."""
+    import random
+
+    rng = random.Random(7)
+
+    def token():
+        ip = "".join(rng.choice("0123456789") for _ in range(rng.randint(0, 7)))
+        fp = "".join(rng.choice("0123456789") for _ in range(rng.randint(0, 7)))
+        t = rng.choice(["", "", "-", "+"]) + rng.choice([ip + "." + fp, ip, "." + fp, ip + "."])
+        return t if any(ch.isdigit() for ch in t) else t + "7"
+
+    for _ in range(400):
+        n_ch, rows = rng.randint(1, 9), rng.randint(1, 12)
+        lines = [[token() for _ in range(n_ch)] for _ in range(rows)]
+        eol = rng.choice(["\n", "\r\n"])
+        text = eol.join(" ".join(r) for r in lines) + rng.choice([eol, ""])
+        got = bvh._decimal_table(text.encode(), n_ch)
+        want = np.array([[float(t) for t in r] for r in lines])
+        assert got is not None and got.tobytes() == want.tobytes(), repr(text)
+    text = open(f"{MOCAP}/cmu/09_03.bvh", "rb").read()
+    data = text[text.index(b"Frame Time"):].split(b"\n", 1)[1]
+    m = bvh.read_bvh(f"{MOCAP}/cmu/09_03.bvh")
+    assert bvh._decimal_table(data, m.channel_data.shape[1]).tobytes() == m.channel_data.tobytes()
+    for bad in (b"1 2\n3\n", b"1  2\n", b"1 2 \n3 4\n", b"1 \r\n2\n", b"1 2\n 3 4\n", b"1 2\n\n3 4\n", b"1e3 2\n",
+                b"1.2.3 4\n", b"--1 2\n", b"1-2 3\n", b". 1\n", b"- 1\n", b"1 2\r3 4\n",
+                b"1234567890123456 1\n"):
+        assert bvh._decimal_table(bad, 2) is None, bad
+
+
 def _printf_rows(data):
     """What the writer must produce: every cell through Python's ``"%.6g"`` after rounding to 6
     decimals, cells joined by spaces, one row per line (np.savetxt's text)."""

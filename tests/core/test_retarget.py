@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from devtools import paths
-from voice_anim.motion import bvh
+from tests.support import skeletons as sk
+from voice_anim.motion import bvh, mapping
 from voice_anim.motion import retarget as rt
 from voice_anim.motion import rotations as rot
 from voice_anim.motion.rig import JOINT_NAMES, RIG
@@ -317,7 +318,9 @@ def test_rig_fk_equals_joint_by_joint(walk):
 
 
 def test_component_ccd_equals_array_ccd(walk):
-    """ccd_two_bone with the component clamp == with the array clamp (old interface)."""
+    """ccd_two_bone with the component clamp == with the array clamp (old interface), to
+    rounding: the component clamp leaves a frame inside the limits as it is instead of rebuilding
+    the same rotation from its angles."""
     from voice_anim.motion import ik
     _, r = walk
     solver = rt._Solver(RIG)
@@ -336,7 +339,12 @@ def test_component_ccd_equals_array_ccd(walk):
     w1, t1 = ik.ccd_two_bone(*args, clamp_upper=clamp)
     w2, t2 = ik.ccd_two_bone(*args, clamp_upper_components=rt._clamp_3dof_components(
         RIG.joints[kt], parent, solver.c[kt], pf))
-    assert np.array_equal(w1, w2) and np.array_equal(t1, t2)
+    same = np.abs(np.sum(w1 * w2, axis=-1))  # q and -q are one rotation
+    np.testing.assert_allclose(same, 1.0, atol=1e-12)
+    np.testing.assert_allclose(t1, t2, rtol=0, atol=1e-12)
+    clamped = rt._clamp_3dof_components(RIG.joints[kt], parent, solver.c[kt], pf)
+    inside = rot._comps(wq[:, kt])
+    assert all(a is b for a, b in zip(clamped(inside), inside, strict=True))  # nothing clamped: w
 
 
 def _project_xz_both_solutions(P, joint, v_local):
@@ -445,3 +453,52 @@ def test_in_place_component_helpers_equal_the_plain_formulas():
                 for col in range(3):
                     assert same(rot._qmatrix_entry(*a, r, col), plain_entry(*a, r, col))
             assert all(same(x, k) for x, k in zip(a + b, keep, strict=False))
+
+
+def _excess_steps(m, res):
+    """Per frame step and rig bone: how much further the rig bone turns than the source bone
+    (degrees); a frame that jumps shows as a large excess."""
+    src = rt.source_skeleton(mapping.apply_derived(bvh.normalize(m), res.mapping), res.mapping,
+                                   rest=res.rest_used)
+
+    def steps(d):
+        d = d / np.linalg.norm(d, axis=-1, keepdims=True)
+        return np.degrees(np.arccos(np.clip(np.sum(d[1:] * d[:-1], -1), -1, 1)))
+
+    return steps(res.tails - res.world_positions) - steps(src.directions)
+
+
+@pytest.mark.parametrize("part", ["turns", "knees"])
+def test_no_frame_jumps_on_a_long_mixed_take(part):
+    """A long mixed take (six library clips one after another), with ``turns``: four spins about
+    the vertical and a somersault (the facing through +-180 deg, the hips through +-90 deg pitch,
+    both Euler singularities); with ``knees``: both knees bent 15 deg backwards
+    (hyperextension, which the knee hinge stops at straight). No rig bone turns more than 15 deg
+    per frame further than its source bone (the foot lock's blends add up to about 11 deg at
+    the ends of short contacts; a flip shows as 40-180 deg)."""
+    clip = sk.outlier_clip(turns=part == "turns", knees=part == "knees", beyond_limits=False)
+    m = sk.load(sk.humanoid(3), clip)
+    res = rt.retarget(m)
+    excess = _excess_steps(m, res)
+    assert excess.max() < 15.0, np.unravel_index(np.argmax(excess), excess.shape)
+    assert res.metrics["bone_dir_p95_deg"] <= 10.0
+
+
+@pytest.mark.xfail(strict=True, reason="known outlier: an upper arm twisted a full turn about its "
+                   "own axis jumps ~47 deg in a frame where the Limit Rotation clamp (Blender's, "
+                   "which the solve copies so Blender shows the computed pose) switches between the "
+                   "two Euler triples of the shoulder; see docs/retargeting.md")
+def test_no_frame_jumps_with_an_arm_twisted_beyond_its_limits():
+    clip = sk.outlier_clip(turns=False, knees=False, beyond_limits=True)
+    m = sk.load(sk.humanoid(3), clip)
+    excess = _excess_steps(m, rt.retarget(m))
+    assert excess.max() < 15.0, np.unravel_index(np.argmax(excess), excess.shape)
+
+
+def test_leg_ik_keeps_the_source_leg_where_the_thigh_limits_defeat_it():
+    """On this dance the right thigh's limit clamp turned the CCD's thigh far away at frame 1244
+    (shin 98 deg off the source) while the foot got no closer to its goal: such frames keep the
+    source's leg."""
+    m = bvh.read_bvh(f"{MOCAP}/bandai_namco/dataset-1_dance-short_normal_001.bvh")
+    worst = rt.retarget(m).metrics["bone_dir_worst_by_joint"]
+    assert worst["Right_Shin"]["deg"] < 30.0 and worst["Right_Thigh"]["deg"] < 30.0, worst

@@ -41,6 +41,31 @@ def test_synthetic_humanoid_without_names(kind, clip):
     assert res.metrics["satisfactory"], (kind, res.mapping.joints)
 
 
+@pytest.mark.parametrize("named", [True, False])
+def test_mediapipe_head_is_the_landmark_centre_not_a_landmark(clip, named):
+    """Face landmarks (nose, eyes, ears) hang from the head centre: the head maps to that centre
+    (not to the highest landmark, an eye), and the rig's neck points from the neck to it."""
+    layout = sk.mediapipe() if named else sk.renamed(sk.mediapipe())
+    m = sk.load(layout, clip)
+    res = rt.retarget(m)
+    names = {j.name: k for k, j in enumerate(layout)}
+    head = layout[names["head_center"] if named else 3].name
+    assert res.mapping.joints["Head_comp"] == head, res.mapping.joints
+    # no neck joint between the shoulders' centre and the head: one is derived on that segment
+    neck = res.mapping.joints["Neck"]
+    assert res.mapping.derived[neck][:2] == [layout[2].name, head]
+    mn = bvh.normalize(m)
+    wp = mn.world_positions()
+    marks = [mn.index(layout[k].name) for k, j in enumerate(sk.mediapipe()) if j.name in sk.FACE_LANDMARKS]
+    centre = wp[:, marks].mean(axis=1)
+    want = centre - wp[:, mn.index(layout[2].name)]
+    k = rt.RIG.index("Neck")
+    got = res.tails[:, k] - res.world_positions[:, k]
+    cos = np.sum(want * got, -1) / (np.linalg.norm(want, axis=-1) * np.linalg.norm(got, axis=-1))
+    assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < 1.0
+    assert res.metrics["satisfactory"], res.metrics["bone_dir_worst_by_joint"]
+
+
 def test_units_and_z_up_files(clip):
     res = rt.retarget(sk.load(sk.smpl(24), clip, scale=100.0, up="Z"))
     assert res.metrics["satisfactory"]

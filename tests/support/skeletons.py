@@ -274,16 +274,20 @@ def smpl(n_joints: int = 24, short_names: bool = False) -> list[SJ]:
     return out
 
 
+FACE_LANDMARKS = {"nose": (0.4, 0.0, 0.1), "left_eye": (0.55, 0.03, 0.08), "right_eye": (0.55, -0.03, 0.08),
+                  "left_ear": (0.45, 0.075, -0.01), "right_ear": (0.45, -0.075, -0.01)}  # Head_comp t, dx, dz
+
+
 def mediapipe() -> list[SJ]:
     """A MediaPipe / FreeMoCap-derived BVH: hips and trunk centres, shoulders straight on the
-    neck centre, landmark leaves (heel, foot index, nose, eyes, fingers)."""
+    neck centre, landmark leaves (heel, foot index, nose, eyes, ears, fingers). The head centre
+    sits at the centre of the face landmarks (``FACE_LANDMARKS``), which hang from it."""
+    marks = [SJ(n, "head_center", H("Head_comp", t, dx=dx, dz=dz), None) for n, (t, dx, dz) in FACE_LANDMARKS.items()]
+    centre = tuple(float(v) for v in np.mean([m.pos for m in marks], axis=0))
     out = [SJ("hips_center", None, H("Hip"), "Hip"),
            SJ("trunk_center", "hips_center", H("Trunk_comp", 0.45), "Trunk_comp"),
            SJ("neck_center", "trunk_center", H("Trunk_comp", 0.97), "Trunk_comp"),
-           SJ("head_center", "neck_center", H("Head_comp", 0.4), "Head_comp"),
-           SJ("nose", "head_center", H("Head_comp", 0.4, dz=0.1), None),
-           SJ("left_eye", "head_center", H("Head_comp", 0.55, dx=0.03, dz=0.08), None),
-           SJ("right_eye", "head_center", H("Head_comp", 0.55, dx=-0.03, dz=0.08), None)]
+           SJ("head_center", "neck_center", centre, "Head_comp")] + marks
     for side in ("left", "right"):
         S = side.capitalize()
         out += [SJ(f"{side}_shoulder", "neck_center", H(f"{S}_Shoulder"), f"{S}_Shoulder"),
@@ -357,3 +361,55 @@ def walking_still_clip(frames: int = 60, speed: float = 1.0) -> tuple[np.ndarray
     t = np.arange(frames) / 30.0
     wp = RIG.heads[None] + np.stack([0 * t, 0 * t, speed * t], axis=-1)[:, None]
     return wq, wp, 1.0 / 30.0
+
+
+def outlier_clip(frames_per_clip: int = 300, *, turns: bool = True, knees: bool = True,
+                 beyond_limits: bool = True) -> tuple[np.ndarray, np.ndarray, float]:
+    """A long mixed take in :func:`rig_clip`'s form, made to find outlier frames: library clips
+    one after another (walk, run, dance, jump, kick, bend), the whole body spinning about the
+    vertical (facing through +-180 deg many times) and a somersault (the hips through +-90 deg
+    pitch), a knee bent 15 deg backwards (hyperextension), the head twisted to 120 deg and an
+    upper arm twisted a full turn (beyond the rig's limits). ``turns``, ``knees`` and
+    ``beyond_limits`` switch those parts."""
+    parts = [rig_clip(n, frames_per_clip) for n in ("walk", "run", "dance", "jump", "kick", "bend")]
+    ft = parts[0][2]
+    wq = np.concatenate([p[0] for p in parts])
+    flat = np.array([1.0, 0.0, 1.0])
+    wps, at = [], np.zeros(3)
+    for p in parts:  # each clip starts where the last one ended (no jump of the root)
+        wps.append(p[1] - p[1][:1, :1] * flat + at)
+        at = wps[-1][-1, 0] * flat
+    wp = np.concatenate(wps)
+    F = wq.shape[0]
+    t = np.arange(F) / (F - 1)
+    k = {n: RIG.index(n) for n in RIG.names}
+
+    def ramp(a, b):  # 0 -> 1 -> 0 over the share a..b of the take
+        x = np.clip((t - a) / (b - a), 0.0, 1.0)
+        return np.sin(np.pi * x) ** 2
+
+    def local_turn(j, axis, deg):  # a turn about the bone's own axis (after its world frame)
+        wq[:, j] = rot.qmul(wq[:, j], rot.axis_quat(axis, np.radians(deg)))
+
+    for s in ("Left", "Right") if knees else ():  # knee hyperextension: 15 deg the wrong way
+        w = ramp(0.1, 0.2)[:, None]
+        shin = wq[:, k[f"{s}_Shin"]]
+        bad = rot.qmul(wq[:, k[f"{s}_Thigh"]], rot.axis_quat("X", np.full(F, np.radians(-15.0))))
+        bad = bad * np.where(np.sum(bad * shin, -1, keepdims=True) < 0, -1.0, 1.0)
+        q = (1 - w) * shin + w * bad
+        q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+        foot = k[f"{s}_Foot"]  # the foot stays on the shin
+        wq[:, foot] = rot.qmul(q, rot.qmul(rot.qconj(shin), wq[:, foot]))
+        wq[:, k[f"{s}_Shin"]] = q
+    if beyond_limits:
+        local_turn(k["Head_comp"], "Y", 120.0 * ramp(0.3, 0.45))
+        local_turn(k["Left_Shoulder"], "Y", 360.0 * np.clip((t - 0.5) / 0.2, 0.0, 1.0))
+    if not turns:
+        return wq, wp, ft
+    spin = rot.axis_quat("Y", np.radians(1440.0) * t)  # four turns
+    pitch = rot.axis_quat("X", 2 * np.pi * np.clip((t - 0.75) / 0.1, 0.0, 1.0))  # a somersault
+    g = rot.qmul(spin, pitch)
+    hip = wp[:, k["Hip"]].copy()
+    wq = rot.qmul(g[:, None], wq)
+    wp = hip[:, None] + rot.qrot(g[:, None], wp - hip[:, None])
+    return wq, wp, ft

@@ -164,7 +164,9 @@ def _chunked_table(raw: bytes, start: int, n_ch: int, path, first_line: int) -> 
             return None
         if not chunk.strip():
             continue
-        table = _fast_table(chunk.decode("ascii").splitlines(), n_ch)
+        table = _decimal_table(chunk, n_ch)
+        if table is None:
+            table = _fast_table(chunk.decode("ascii").splitlines(), n_ch)
         if table is None:
             return None
         rows += table.shape[0]
@@ -486,6 +488,88 @@ def _fast_table(data_lines: list[str], n_ch: int) -> np.ndarray | None:
             not np.isfinite(table).all():
         return None
     return table
+
+
+_MAX_DIGITS = 15  # a mantissa of at most 15 digits is exact in float64 (< 2^53)
+_P10F = 10.0 ** np.arange(_MAX_DIGITS + 2)  # exact powers of ten
+_P10I = 10 ** np.arange(_MAX_DIGITS + 2, dtype=np.int64)
+
+
+def _decimal_table(chunk: bytes, n_ch: int) -> np.ndarray | None:
+    """(F, n_ch) from ``chunk`` (bytes of plain data: digits, ``.+-eE``, blanks) when every
+    line holds exactly ``n_ch`` fixed-point numbers (``[sign] digits [. digits]``, at most 15
+    digits) separated by single blanks; None otherwise (the caller then uses numpy's reader).
+
+    The same values as ``float(text)``, element for element: the digits make an exact integer
+    mantissa ``m`` (< 2^53) and ``m / 10^k`` (k <= 15, so ``10^k`` is exact too) is one correctly
+    rounded division, Clinger's fast path. Vectorized over the tokens of each length: one pass
+    per byte column instead of numpy's text reader's per-character loop."""
+    if b"e" in chunk or b"E" in chunk or chunk.count(b"\r") != chunk.count(b"\r\n"):
+        return None
+    b = np.frombuffer(chunk, np.uint8)
+    in_token = np.zeros(len(b) + 2, bool)
+    np.greater(b, 32, out=in_token[1:-1])  # the blanks are the bytes <= 32 (space, tab, CR, LF)
+    edges = np.flatnonzero(in_token[1:] != in_token[:-1])
+    starts, ends = edges[0::2], edges[1::2]
+    n_tok = len(starts)
+    gaps = starts[1:] - ends[:-1]
+    if n_tok == 0 or n_tok % n_ch or gaps.max(initial=1) > 2:
+        return None  # not whole rows, or runs of blanks (leading, trailing, doubled, blank lines)
+    after = b[ends[:-1]]
+    crlf = gaps == 2
+    if np.any(crlf & (after != 13)):
+        return None  # two blanks that are not CR LF (every CR is followed by LF, checked above)
+    breaks = np.zeros(n_tok - 1, dtype=bool)
+    breaks[n_ch - 1::n_ch] = True  # the blank after each row's last token is its line break
+    length = ends - starts
+    if not np.array_equal(crlf | (after == 10), breaks) or length.max() > _MAX_DIGITS + 2:
+        return None
+    values = np.empty(n_tok)
+    counts = np.bincount(length)
+    for n_bytes in np.flatnonzero(counts):
+        sel = np.flatnonzero(length == n_bytes) if counts[n_bytes] != n_tok else slice(None)
+        v = _fixed_point(b, starts[sel], int(n_bytes))
+        if v is None:
+            return None
+        values[sel] = v
+    return values.reshape(-1, n_ch)
+
+
+def _fixed_point(b: np.ndarray, starts: np.ndarray, n_bytes: int) -> np.ndarray | None:
+    """The values of the tokens of ``n_bytes`` bytes at ``starts`` in ``b`` (see
+    :func:`_decimal_table`), or None when one is not ``[sign] digits [. digits]``."""
+    n = len(starts)
+    a = np.zeros(n, np.int64)  # the digits as one integer, the dot counted as a 0 digit
+    n_dig = np.zeros(n, np.uint8)
+    n_dot = np.zeros(n, np.uint8)
+    dot_at = np.zeros(n, np.uint8)
+    neg = signed = None
+    for c in range(n_bytes):
+        d = b[starts + c]
+        d -= np.uint8(48)  # '0' -> 0 ... '9' -> 9; '.' -> 254, '-' -> 253, '+' -> 251
+        isd = d < 10
+        isdot = d == 254
+        if c == 0:
+            neg = d == 253
+            signed = neg | (d == 251)
+        n_dig += isd
+        n_dot += isdot
+        if c:
+            dot_at += isdot * np.uint8(c)
+        d *= isd
+        a *= 10
+        a += d
+    # each byte a digit, but at most one dot and a leading sign; 1 to 15 digits
+    if np.any(n_dig + n_dot + signed != n_bytes) or n_dot.max() > 1 or n_dig.min() < 1 \
+            or n_dig.max() > _MAX_DIGITS:
+        return None
+    has_dot = n_dot == 1
+    frac = np.where(has_dot, n_bytes - 1 - dot_at.astype(np.int64), 0)  # digits after the dot
+    right = a % _P10I[frac]
+    mant = np.where(has_dot, (a - right) // 10 + right, a)  # the dot's 0 digit taken out
+    v = mant.astype(np.float64) / _P10F[frac]
+    np.negative(v, out=v, where=neg)
+    return v
 
 
 _NUMBER_BYTES = b"0123456789.+-eE \t\n\r\f\v"

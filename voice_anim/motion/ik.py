@@ -35,7 +35,7 @@ from .rotations import (
     _vsub,
 )
 
-__all__ = ["ccd_two_bone", "two_bone_end"]
+__all__ = ["ccd_two_bone", "two_bone_end", "keep_if_not_closer"]
 
 _Y = np.array([0.0, 1.0, 0.0])
 _X = np.array([1.0, 0.0, 0.0])
@@ -111,3 +111,16 @@ def ccd_two_bone(root, w_upper, c_quat, theta, len_upper, len_lower, goal,
         elif clamp_upper is not None:
             W = _comps(clamp_upper(np.stack(W, axis=-1)))
     return np.stack(W, axis=-1), theta
+
+
+def keep_if_not_closer(root, w_old, th_old, w_new, th_new, c_quat, len_upper, len_lower, goal):
+    """``(w_new, th_new)``, except on the frames where the chain end is no closer to ``goal`` than
+    with ``(w_old, th_old)``: those keep the old pose. A clamp of the upper bone's limits can turn
+    the CCD's upper bone far away without bringing the end closer (90-98 deg on a thigh of a
+    Bandai-Namco dance); the pose the IK started from is then the better one."""
+    _, end_old = two_bone_end(root, w_old, c_quat, th_old, len_upper, len_lower)
+    _, end_new = two_bone_end(root, w_new, c_quat, th_new, len_upper, len_lower)
+    worse = rot.vnorm(end_new - goal) > rot.vnorm(end_old - goal)
+    if not np.any(worse):
+        return w_new, th_new
+    return np.where(worse[:, None], w_old, w_new), np.where(worse, th_old, th_new)

@@ -338,6 +338,7 @@ def topology_map(motion) -> Mapping:
     if upright:
         # an upright OFFSET pose tells the head from raised arms better than frame 0
         top = leaves[int(np.argmax(rest[leaves, 1]))]
+    top = _landmark_head(top, parents, children, pos, height)
     head_path = _path(parents, hips, top)[1:]
     chest, arms = _chest_and_arms(motion, hips, head_path, children, pos, ends, samples, height, fname)
     has_tip = motion.joints[top].end_site is not None and \
@@ -512,6 +513,21 @@ def _chest_and_arms(motion, hips, head_path, children, pos, ends, samples, heigh
             return k, arms
     raise MappingError(f"{fname} does not look like a humanoid: the spine above "
                        f"{names[hips]!r} has no joint with two arms leaving sideways")
+
+
+LANDMARK_SPREAD = 0.15  # of the height: leaf joints this close together are one head's landmarks
+
+
+def _landmark_head(top, parents, children, pos, height: float) -> int:
+    """The joint that carries the face landmarks when the highest leaf ``top`` is one of them
+    (MediaPipe / FreeMoCap-derived BVH: nose, eyes and ears are leaf joints of a head centre):
+    a parent whose children are all leaves, three or more, within a head's size of it. Else
+    ``top`` itself. A landmark is no head joint: the head is the joint it hangs from."""
+    p = int(parents[top])
+    if p < 0 or len(children[p]) < 3 or any(children[c] for c in children[p]):
+        return top
+    pts = pos[[p] + list(children[p])]
+    return p if float(np.ptp(pts, axis=0).max()) <= LANDMARK_SPREAD * height else top
 
 
 def _trunk_neck_head(motion, head_path, chest, hips, top_pt, pos, height: float, fname: str,
@@ -762,9 +778,13 @@ def end_tail_spec(motion, source_joint: str, target_joint: str) -> list[str]:
     kids = motion.children(i)
     names = motion.names
     if target_joint == "Head_comp":
-        tops = [k for k in kids if re.search(r"top|end|nose", names[k], re.I)]
+        tops = [k for k in kids if re.search(r"top|end", names[k], re.I)]
         if tops:
             return [names[tops[0]]]
+        # face landmarks (MediaPipe / FreeMoCap): the tail is their centre
+        marks = [k for k in kids if re.search(r"nose|eye|ear|mouth", names[k], re.I)]
+        if any(re.search(r"nose|ear", names[k], re.I) for k in marks):
+            return [names[k] for k in marks]
         if motion.joints[i].end_site is not None:
             return [f"{source_joint}@end"]
         return []

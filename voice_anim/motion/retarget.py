@@ -611,6 +611,9 @@ def _leg_ik(solver, rig, root, world_q, euler_app, local_q, heads, tails, contac
                                             limits=(np.radians(lo), np.radians(hi)),
                                             clamp_upper=clamp if opts.limits and clamp_c is None else None,
                                             clamp_upper_components=clamp_c)
+        # where the thigh's limits defeated the CCD (no closer to the goal), the source's leg stays
+        w_new, th_new = ik_mod.keep_if_not_closer(heads[kt][active], wt, theta, w_new, th_new, solver.c[ks],
+                                                  rig.lengths[kt], rig.lengths[ks], goal[active])
         foot_world = np.ascontiguousarray(world_q[active, kf])  # keep the foot's world orientation
         # thigh (3 DOF): exact
         P = solver.local_from_world(kt, world_q[active, rig.parents[kt]], w_new)
@@ -647,6 +650,7 @@ def _clamp_3dof_components(joint, w_parent: np.ndarray, c: np.ndarray, pf: np.nd
     c_inv = tuple(rot.qconj(c)[k] for k in range(4))
     bounds = [(k, np.radians(joint.limits[a][0]), np.radians(joint.limits[a][1]))
               for k, a in enumerate(order) if a in joint.limits]
+    lim = {k: (lo, hi) for k, lo, hi in bounds}
 
     def clamp(w):
         # local_from_world: C^-1 (W_parent^-1 W), in that association
@@ -655,8 +659,15 @@ def _clamp_3dof_components(joint, w_parent: np.ndarray, c: np.ndarray, pf: np.nd
         alt = [_wrap(e[0] + np.pi), _wrap(np.pi - e[1]), _wrap(e[2] + np.pi)]
         pick = _abs_sum(alt) < _abs_sum(e)  # (|a0| + |a1|) + |a2|, the same sums
         e = [np.where(pick, a_, e_) for a_, e_ in zip(alt, e, strict=True)]
+        outside = np.zeros(len(e[0]), dtype=bool)
         for k, lo, hi in bounds:
-            e[k] = np.clip(e[k], lo, hi)
+            outside |= (e[k] < lo) | (e[k] > hi)
+        # a frame inside the limits keeps w: rebuilding it from its angles gives the same
+        # rotation to rounding (1e-16), so only the clamped frames are rebuilt
+        out = np.flatnonzero(outside)
+        if not len(out):
+            return w
+        e = [np.clip(e[k][out], *lim[k]) if k in lim else e[k][out] for k in range(3)]
         # qfrom_euler: the first axis quaternion, then the others multiplied on the left
         half = 0.5 * e[0]
         q = [np.zeros_like(half)] * 4
@@ -664,7 +675,11 @@ def _clamp_3dof_components(joint, w_parent: np.ndarray, c: np.ndarray, pf: np.nd
         q[1 + "XYZ".index(order[0])] = np.sin(half)
         for i in range(1, 3):
             q = list(_qmul_axis_left(q, order[i], e[i]))
-        return rot._qmul(pf_c, tuple(q))
+        rebuilt = rot._qmul(tuple(c[out] for c in pf_c), tuple(q))
+        w = tuple(np.array(c, float) for c in w)
+        for c, r in zip(w, rebuilt, strict=True):
+            c[out] = r
+        return w
 
     return clamp
 

@@ -257,13 +257,15 @@ def _bend_weight(a: np.ndarray, b: np.ndarray, full_deg: float = 15.0) -> np.nda
     return np.clip(s / np.sin(np.radians(full_deg)), 0.0, 1.0)
 
 
-def _plane_normal(a: np.ndarray, b: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+def _plane_normal(a: np.ndarray, b: np.ndarray, fallback: np.ndarray, one_way: bool = False) -> np.ndarray:
     """Unit ``a x b`` (hinge axis of a bend from a towards b), blended into ``fallback`` (made
     perpendicular to a) when a and b are nearly parallel."""
     n = rot.cross(a, b)
     n_hat = n / np.maximum(rot.vnorm(n, keepdims=True), 1e-12)
     fb = fallback - a * rot.vdot(fallback, a, keepdims=True)
     fb = fb / np.maximum(rot.vnorm(fb, keepdims=True), 1e-12)
+    if one_way:
+        n_hat = np.where(rot.vdot(n_hat, fb, keepdims=True) < 0, -n_hat, n_hat)
     w = _bend_weight(a, b)[:, None]
     x = w * n_hat + (1 - w) * fb
     bad = rot.vnorm(x) < 1e-6
@@ -325,7 +327,7 @@ def desired_frames(src: SourceSkeleton, rig: Rig) -> np.ndarray:
         ku, kl = i[upper], i[lower]
         u, f = d_src[:, ku], d_src[:, kl]
         x_ref = rot.qrot(w_des[ku], _X)
-        hint = _plane_normal(u, f, x_ref)
+        hint = _plane_normal(u, f, x_ref, one_way=upper.endswith("Thigh"))
         if upper.endswith("Thigh"):
             # a straight leg takes its twist from the plane of shin and foot (toe direction)
             foot = d_src[:, i[lower.replace("Shin", "Foot")]]

@@ -1,7 +1,11 @@
 """Benchmark: the Blender voice path, end of speech -> command in the scene's queue.
 
-Run:  ./run python bench/bench_voice_blender.py           (3 voices x 8 commands, ~2 min)
+Run:  ./run python bench/bench_voice_blender.py           (3 voices x 8 commands per engine, ~4 min)
       ./run python bench/bench_voice_blender.py --quick   (1 voice x 4 commands)
+      ./run python bench/bench_voice_blender.py --engines WHISPER   (one engine)
+
+Each engine gets its table: the Whisper fusion engine (PocketSphinx's grammar search + Whisper
+tiny.en), and PocketSphinx alone, the no-download engine, as the baseline of the same run.
 
 What runs is what a user runs: the extension is built and installed into a temporary Blender
 profile (the bpy module), Start Listening starts the recognizer child process
@@ -117,12 +121,12 @@ def run_session(bpy, voice_mod, wav: str, ends: list[float], commands, drain_int
     return score(arrivals, core_times, speech_ends, commands) + (drain_ms,)
 
 
-def in_process_session(wav: str, ends: list[float], commands) -> list[float]:
+def in_process_session(wav: str, ends: list[float], commands, engine: str = "pocketsphinx") -> list[float]:
     """The same WAV through the core's Listener in this process: end of speech -> its queue."""
     from voice_anim.voice import speech
 
     source = speech.WavFileSource(wav, realtime=True)
-    listener = speech.Listener(speech.make_recognizer("pocketsphinx", "en"), source)
+    listener = speech.Listener(speech.make_recognizer(engine, "en"), source)
     listener.start()
     listener.join(ends[-1] + 30)
     listener.stop()
@@ -167,29 +171,18 @@ def pct(values, q):
     return float(np.percentile(values, q)) if values else float("nan")
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="1 voice x 4 commands")
-    args = parser.parse_args(argv)
-    if not audio.have_espeak():
-        print("espeak-ng is not installed")
-        return 2
-    import bpy
-
-    install(bpy)
-    voice_mod = importlib.import_module(ADDON + ".operators.voice.listening")
+def run_engine(bpy, voice_mod, engine: str, voices, commands) -> list:
+    """Every voice's session with ``engine`` ('WHISPER' / 'POCKETSPHINX'): the table rows."""
     prefs = bpy.context.preferences.addons[ADDON].preferences
-    prefs.engine, prefs.language, prefs.mode = 'POCKETSPHINX', 'EN', 'CONTINUOUS'
-    voices = VOICES[:1] if args.quick else VOICES
-    commands = COMMANDS[:4] if args.quick else COMMANDS
+    prefs.engine, prefs.language, prefs.mode = engine, 'EN', 'CONTINUOUS'
     rows, all_lat, all_base, all_drain, all_inproc = [], [], [], [], []
     total_right = total_wrong = total_said = 0
     for voice, speed in voices:
         wav, ends = session_wav(voice, speed, commands)
-        print(f"{voice} {speed} wpm:")
+        print(f"{engine.lower()} {voice} {speed} wpm:")
         right, wrong, lat, base, drain = run_session(bpy, voice_mod, wav, ends, commands,
                                                      voice_mod.DRAIN_INTERVAL)
-        inproc = in_process_session(wav, ends, commands)
+        inproc = in_process_session(wav, ends, commands, engine.lower())
         all_inproc += inproc
         rows.append((f"{voice} {speed} wpm", right, len(commands), wrong, lat, base, drain, inproc))
         total_right += right
@@ -200,9 +193,13 @@ def main(argv=None) -> int:
         all_drain += drain
     rows.append(("all", total_right, total_said, total_wrong, all_lat, all_base, all_drain,
                  all_inproc))
+    return rows
+
+
+def print_table(engine: str, rows, drain_interval: float) -> None:
     print()
-    print("Blender voice path: WAV in real time -> recognizer child (pocketsphinx) -> pipe -> drain_timer "
-          f"every {voice_mod.DRAIN_INTERVAL * 1000:.0f} ms -> scene command queue")
+    print(f"Blender voice path: WAV in real time -> recognizer child ({engine.lower()}) -> pipe -> "
+          f"drain_timer every {drain_interval * 1000:.0f} ms -> scene command queue")
     header = (f"{'session':<18} {'accuracy':>10} {'wrong':>6} {'latency med/p95 ms':>20} "
               f"{'baseline (listener queue) med/p95 ms':>38} {'drain med/max ms':>18} "
               f"{'in-process med/p95 ms':>22}")
@@ -214,11 +211,37 @@ def main(argv=None) -> int:
               f"{pct(base, 50):>19.0f} / {pct(base, 95):<16.0f} "
               f"{statistics.median(drain) if drain else float('nan'):>7.2f} / {max(drain or [0]):<8.2f} "
               f"{pct(inproc, 50):>10.0f} / {pct(inproc, 95):<8.0f}")
-    print()
-    print("goal: <= 300 ms from the end of speech to the command in the queue "
-          f"(measured p95 {pct(all_lat, 95):.0f} ms; timer path adds "
-          f"{pct(all_lat, 50) - pct(all_base, 50):.0f} ms at the median; the child path adds "
-          f"{pct(all_lat, 50) - pct(all_inproc, 50):.0f} ms over the in-process core's median)")
+    _, _, _, _, lat, base, _, inproc = rows[-1]
+    print(f"goal: <= 300 ms median, <= 500 ms p95 from the end of speech to the command in the "
+          f"queue (measured {pct(lat, 50):.0f} / {pct(lat, 95):.0f} ms; timer path adds "
+          f"{pct(lat, 50) - pct(base, 50):.0f} ms at the median; the child path adds "
+          f"{pct(lat, 50) - pct(inproc, 50):.0f} ms over the in-process core's median)")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="1 voice x 4 commands")
+    parser.add_argument("--engines", default="WHISPER,POCKETSPHINX",
+                        help="comma-separated preference engines to measure (default: the Whisper "
+                             "fusion engine, and PocketSphinx alone as the baseline)")
+    args = parser.parse_args(argv)
+    if not audio.have_espeak():
+        print("espeak-ng is not installed")
+        return 2
+    import bpy
+
+    install(bpy)
+    voice_mod = importlib.import_module(ADDON + ".operators.voice.listening")
+    voices = VOICES[:1] if args.quick else VOICES
+    commands = COMMANDS[:4] if args.quick else COMMANDS
+    tables = []
+    for engine in [e.strip().upper() for e in args.engines.split(",") if e.strip()]:
+        try:
+            tables.append((engine, run_engine(bpy, voice_mod, engine, voices, commands)))
+        except Exception as exc:          # an engine that is not installed: say so, measure the rest
+            print(f"[bench] {engine}: skipped ({type(exc).__name__}: {exc})", file=sys.stderr)
+    for engine, rows in tables:
+        print_table(engine, rows, voice_mod.DRAIN_INTERVAL)
     return 0
 
 

@@ -15,7 +15,7 @@ import bpy
 from bpy.types import Panel, UIList
 
 from ..operators.preferences import get_preferences
-from ..operators.voice.listening import controller, dependency_check
+from ..operators.voice.listening import ENGINE_LABELS, controller, dependency_check
 from ..operators.voice.model_download import downloads
 from ..voice_anim.commands import describe
 from .main import VoiceAnimPanel
@@ -48,6 +48,15 @@ def history_detail(item) -> str:
     return f"\u201c{item.text}\u201d: {did}" + (f"; {item.note}" if item.note else "")
 
 
+def heard_line(settings) -> str:
+    """What was heard and what became of it: "heard \u201cturn on the light\u201d: not a
+    command (0.12)", or "heard \u201cwalk\u201d: walk (1.00)"."""
+    line = f"heard \u201c{settings.last_text}\u201d"
+    if settings.last_verdict:
+        line += f": {settings.last_verdict}"
+    return f"{line} ({settings.last_confidence:.2f})"
+
+
 # The Voice sub-panel (see the module docstring). A comment, not a docstring: Blender would
 # show a docstring as the panel's tooltip.
 class VOICEANIM_PT_voice(VoiceAnimPanel, Panel):
@@ -68,13 +77,15 @@ class VOICEANIM_PT_voice(VoiceAnimPanel, Panel):
             row.label(text="Listening", icon='REC')
         else:
             row.label(text="Not listening", icon='PAUSE')
-        row.label(text=f"{prefs.engine.title()} · {prefs.language.lower()}")
+        problems = dependency_check.get(prefs)
+        engine = getattr(getattr(controller.session, "listener", None), "engine", "") if listening else ""
+        row.label(text=f"{ENGINE_LABELS.get(engine, '') or dependency_check.engine_label} "
+                       f"\u00b7 {prefs.language.lower()}")
         box.progress(factor=settings.input_level, type='BAR',
                      text=f"Input level {settings.input_level:.0%}")
         fit = Fit(context, "Voice")
         if settings.last_text:
-            fit.box().label(box, f"\u201c{settings.last_text}\u201d  "
-                            f"({settings.last_confidence:.2f})", icon='OUTLINER_DATA_SPEAKER')
+            fit.box().label(box, heard_line(settings), icon='OUTLINER_DATA_SPEAKER')
         if settings.status:
             fit.box().label(box, settings.status, icon='ERROR')
 
@@ -120,7 +131,6 @@ class VOICEANIM_PT_voice(VoiceAnimPanel, Panel):
             if downloads.message:
                 fit.label(layout, downloads.message,
                           icon='ERROR' if downloads.failed else 'CHECKMARK')
-        problems = dependency_check.get(prefs)
         if problems:
             box = layout.box()
             header = box.row()

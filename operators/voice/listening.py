@@ -40,13 +40,15 @@ from ...voice_anim.errors import DependencyMissing, SpeechError, VoiceAnimError
 from ...voice_anim.motion import library
 from ...voice_anim.voice import speech
 from ...voice_anim.voice.child import ChildListener, child_args
+from ...voice_anim.voice.engine_download import engine_site
 from ...voice_anim.voice.grammar import load_grammar, spoken_form
+from ...voice_anim.voice.whisper_engine import add_engine_dir
 from ..command_queue import push_command
 from ..navigation.clips import clip_keyword
 from ..preferences import get_preferences, input_devices
 from . import model_download
 from .model_download import tag_ui_redraw as _tag_redraw
-from .model_paths import default_model_path
+from .model_paths import default_model_path, whisper_dir
 from .props import add_history
 
 DRAIN_INTERVAL = 0.02  # seconds between timer runs while listening (a drain costs ~0.2 ms)
@@ -101,7 +103,7 @@ def runtime_vocabulary(scene) -> tuple[list[str], list[str]]:
 
 def engine_settings(prefs) -> dict:
     """Preferences -> ``make_recognizer`` keyword arguments (``model_dir`` resolved)."""
-    engine = prefs.engine.lower()
+    engine = None if prefs.engine == 'AUTO' else prefs.engine.lower()
     lang = prefs.language.lower()
     model_dir = bpy.path.abspath(prefs.model_dir) if prefs.model_dir else None
     if engine == 'vosk' and not model_dir:
@@ -111,8 +113,22 @@ def engine_settings(prefs) -> dict:
                    if lang == "en" else "download a vosk model for this language and set ")
             raise DependencyMissing(f"No vosk model for language '{lang}': {how}the Model Folder "
                                     "in Preferences > Add-ons > Voice Anim")
-    threshold = None if prefs.use_engine_threshold else float(prefs.confidence_threshold)
-    return {"engine": engine, "lang": lang, "model_dir": model_dir, "threshold": threshold}
+    attention = prefs.attention_word.strip() if prefs.mode == 'CONTINUOUS' else ""
+    return {"engine": engine, "lang": lang, "model_dir": model_dir,
+            "threshold": float(prefs.confidence_threshold), "attention": attention}
+
+
+#: the Python modules each engine imports in the recognizer child
+ENGINE_MODULES = {"pocketsphinx": ("pocketsphinx",), "vosk": ("vosk",),
+                  "whisper": ("pocketsphinx", "ctranslate2")}
+#: how the panel names the engines
+ENGINE_LABELS = {"pocketsphinx": "PocketSphinx", "vosk": "Vosk", "whisper": "Whisper + PocketSphinx"}
+
+
+def running_engine(options: dict) -> str:
+    """The engine ``make_recognizer`` runs for these options (Automatic resolved)."""
+    add_engine_dir(engine_site(whisper_dir()))
+    return options["engine"] or speech.default_engine(options["lang"], options["model_dir"])
 
 
 class ListenSession:
@@ -189,11 +205,12 @@ class VoiceController:
         """
         self.stop()
         options = engine_settings(prefs)
-        module = "pocketsphinx" if options["engine"] == "pocketsphinx" else "vosk"
-        if not _importable(module):
-            raise DependencyMissing(f"{DependencyCheck.why_missing(module)}, so the {module} engine "
-                                    "cannot listen: pick the other engine in the preferences, or "
-                                    "type commands")
+        engine = running_engine(options)
+        for module in ENGINE_MODULES[engine]:
+            if not _importable(module):
+                raise DependencyMissing(f"{DependencyCheck.why_missing(module)}, so the {engine} engine "
+                                        "cannot listen: pick another engine in the preferences "
+                                        "(or Download Whisper Engine), or type commands")
         names, clips = runtime_vocabulary(scene)
         spec = {"options": options, "names": names, "clips": clips, "wav": None,
                 "realtime": False, "device": None}
@@ -346,8 +363,10 @@ class VoiceController:
         command = result.command
         if command is None:  # out of grammar, or rejected (low confidence, too short...)
             note = getattr(result, "reason", "") or "not a command"
+            settings.last_verdict = note
             add_history(settings, text, result.confidence, "", 'voice', False, note)
             return 0
+        settings.last_verdict = describe(command)
         push_command(scene, command, source='voice')
         session.commands_pushed += 1
         add_history(settings, text, result.confidence, json.dumps(command), 'voice', True)
@@ -510,6 +529,7 @@ class VOICEANIM_OT_send_text_command(Operator):
         add_history(settings, text, 1.0, json.dumps(command), 'text', True)
         settings.last_text = text
         settings.last_confidence = 1.0
+        settings.last_verdict = ""
         if not self.text:
             settings.typed_command = ""
         self.report({'INFO'}, f"Queued: {describe(command)}")
@@ -538,13 +558,21 @@ class DependencyCheck:
     def __init__(self):
         self.problems: list[str] | None = None
         self._key = None  # the preferences the problems were found for
+        self.engine_label = ""   # the engine Start Listening would run
+        self.whisper = False     # the Whisper engine is installed
 
     def check(self, prefs) -> list[str]:
         """The problems for these preferences (engine not installed, no vosk model, no input
         device), probed now and cached."""
         problems = []
         engine, lang = prefs.engine, prefs.language
-        if engine == 'POCKETSPHINX' and not _importable("pocketsphinx"):
+        self.engine_label = self._engine_label(prefs)
+        if engine == 'WHISPER' and not self.whisper:
+            problems.append("The Whisper engine is not installed: press Download Whisper Engine "
+                            "in the add-on preferences, or pick PocketSphinx")
+        if engine == 'AUTO':      # what Automatic resolves to
+            engine = speech.default_engine(lang.lower(), prefs.model_dir or None).upper()
+        if engine in ('POCKETSPHINX', 'WHISPER') and not _importable("pocketsphinx"):
             problems.append(f"{self.why_missing('pocketsphinx')}: pick the Vosk engine, or type "
                             "commands")
         if engine == 'VOSK':
@@ -560,6 +588,19 @@ class DependencyCheck:
             problems.append(input_devices.reason)
         self.problems = problems
         return problems
+
+    def _engine_label(self, prefs) -> str:
+        """Which engine Start Listening runs with these preferences, as the panel says it."""
+        add_engine_dir(engine_site(whisper_dir()))
+        self.whisper = speech.whisper_available()
+        if prefs.engine != 'AUTO':
+            return ENGINE_LABELS.get(prefs.engine.lower(), prefs.engine.title())
+        lang = prefs.language.lower()
+        model_dir = prefs.model_dir or None
+        engine = speech.default_engine(lang, model_dir)
+        if engine == "pocketsphinx" and lang == "en":
+            return "PocketSphinx (no download)"
+        return ENGINE_LABELS.get(engine, engine)
 
     @staticmethod
     def why_missing(module: str) -> str:

@@ -21,9 +21,9 @@ from bpy.props import BoolProperty
 from bpy.types import Operator
 
 from ...voice_anim.errors import VoiceAnimError
-from ...voice_anim.voice import download
+from ...voice_anim.voice import download, engine_download
 from ..preferences import get_preferences
-from .model_paths import models_dir
+from .model_paths import models_dir, whisper_dir
 
 POLL_INTERVAL = 0.1  # seconds between progress updates on the main thread
 
@@ -40,7 +40,12 @@ def download_source(prefs) -> tuple[str, str | None]:
 class DownloadJob:
     """One download on a worker thread. Fields are written by the worker, read by the timer."""
 
-    def __init__(self, url: str, sha256: str | None, folder: Path):
+    def __init__(self, url: str, sha256: str | None, folder: Path, install=None,
+                 what: str = "Speech model"):
+        self.what = what    # what is downloaded, for the messages
+        # install(progress=, cancel=) -> Path; default: the vosk model at url
+        self.install = install or (lambda **kw: download.install_model(self.folder, self.url,
+                                                                       self.sha256, **kw))
         self.url = url
         self.sha256 = sha256
         self.folder = folder
@@ -53,8 +58,7 @@ class DownloadJob:
 
     def _run(self):
         try:
-            self.result = download.install_model(self.folder, self.url, self.sha256,
-                                                 progress=self._on_progress, cancel=self.cancel)
+            self.result = self.install(progress=self._on_progress, cancel=self.cancel)
         except Exception as err:  # handed to the main thread, which reports it
             self.error = err
 
@@ -86,10 +90,11 @@ class DownloadManager:
     def running(self) -> bool:
         return self.job is not None
 
-    def start(self, url: str, sha256: str | None, folder: Path) -> DownloadJob:
+    def start(self, url: str, sha256: str | None, folder: Path, install=None,
+              what: str = "Speech model") -> DownloadJob:
         if self.job is not None:
             raise RuntimeError("a speech model download is already running")
-        self.job = DownloadJob(url, sha256, folder)
+        self.job = DownloadJob(url, sha256, folder, install, what)
         self.message, self.failed = "", False
         self.job.thread.start()
         if not bpy.app.timers.is_registered(poll_timer):
@@ -119,7 +124,7 @@ class DownloadManager:
         if job.error is not None:
             self.message, self.failed = str(job.error), True
         else:
-            self.message, self.failed = f"Speech model installed in {job.result}", False
+            self.message, self.failed = f"{job.what} installed in {job.result}", False
         print(f"Voice Anim: {self.message}")
         _notify(self.message, self.failed)
         tag_ui_redraw()
@@ -159,7 +164,7 @@ def _notify(message: str, failed: bool) -> None:
         for line in _wrap(message):
             menu.layout.label(text=line)
 
-    wm.popup_menu(draw, title="Speech model download failed" if failed else "Speech model ready",
+    wm.popup_menu(draw, title="Download failed" if failed else "Download finished",
                   icon='ERROR' if failed else 'CHECKMARK')
 
 
@@ -263,7 +268,64 @@ class VOICEANIM_OT_cancel_model_download(Operator):
         return {'FINISHED'}
 
 
-classes = (VOICEANIM_OT_download_model, VOICEANIM_OT_cancel_model_download)
+class VOICEANIM_OT_download_whisper(Operator):
+    """Download the Whisper engine (ctranslate2 for this platform and Python, and the tiny.en model: 72 to 113 MB), verify the checksums and unpack it into the extension's user folder"""  # noqa: E501 - the tooltip, one line
+
+    bl_idname = "voiceanim.download_whisper"
+    bl_label = "Download Whisper Engine"
+    bl_options = {'REGISTER'}
+
+    force: BoolProperty(name="Download Again", options={'SKIP_SAVE'},
+                        description="Download even when the engine is already installed")
+    synchronous: BoolProperty(name="Wait", options={'SKIP_SAVE'},
+                              description="Download in the foreground and wait (always so in "
+                                          "background mode)")
+
+    def execute(self, context):
+        if downloads.running:
+            self.report({'WARNING'}, "A download is already running: " + downloads.job.describe())
+            return {'CANCELLED'}
+        prefs = get_preferences(context)
+        try:
+            folder = whisper_dir()
+            wheels = whisper_wheels(prefs)
+        except (VoiceAnimError, OSError) as err:
+            self.report({'ERROR'}, str(err))
+            return {'CANCELLED'}
+        download.remove_stale_temporaries(folder)
+        if engine_download.is_engine(folder) and not self.force:
+            self.report({'INFO'}, f"Whisper engine already installed: {folder}")
+            return {'FINISHED'}
+
+        def install(progress=None, cancel=None):
+            return engine_download.install_engine(folder, wheels, progress=progress, cancel=cancel)
+
+        if self.synchronous or bpy.app.background:
+            try:
+                path = install()
+            except VoiceAnimError as err:
+                downloads.message, downloads.failed = str(err), True
+                self.report({'ERROR'}, str(err))
+                return {'CANCELLED'}
+            downloads.message, downloads.failed = f"Whisper engine installed in {path}", False
+            self.report({'INFO'}, downloads.message)
+            return {'FINISHED'}
+        downloads.start(wheels[0][1], None, folder, install, "Whisper engine")
+        self.report({'INFO'}, "Downloading the Whisper engine")
+        return {'FINISHED'}
+
+
+def whisper_wheels(prefs) -> list:
+    """The wheels Download Whisper Engine fetches: the pinned ones for this Blender, or, with
+    the preferences' Whisper mirror set (e.g. a test server), the same files from there."""
+    wheels = engine_download.engine_wheels()
+    mirror = prefs.whisper_mirror.strip().rstrip("/")
+    if mirror:
+        wheels = [(name, f"{mirror}/{name}", sha, size) for name, _url, sha, size in wheels]
+    return wheels
+
+
+classes = (VOICEANIM_OT_download_model, VOICEANIM_OT_cancel_model_download, VOICEANIM_OT_download_whisper)
 _register_classes, _unregister_classes = bpy.utils.register_classes_factory(classes)
 
 

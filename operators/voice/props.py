@@ -60,6 +60,9 @@ class VoiceSceneSettings(PropertyGroup):
     last_text: StringProperty(name="Last Text", description="Text of the last recognized utterance")
     last_confidence: FloatProperty(name="Last Confidence", min=0.0, max=1.0, subtype='FACTOR',
                                    description="Confidence of the last recognized utterance")
+    last_verdict: StringProperty(name="Last Verdict", description="What became of the last "
+                                 "utterance: the command it gave, or why it was not obeyed "
+                                 "(\"not a command\", \"low confidence\"...)")
     status: StringProperty(name="Status", description="Last problem of the voice input (missing "
                            "model, no microphone...), or empty")
     history: CollectionProperty(type=VoiceHistoryItem, name="History",

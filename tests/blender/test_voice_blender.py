@@ -460,9 +460,17 @@ def test_input_device_enum_on_this_machine(blender, addon):
 
 def test_preferences_defaults(blender, addon):
     prefs = prefs_of(blender, addon)
-    assert prefs.engine == 'POCKETSPHINX' and prefs.language == 'EN'
+    assert prefs.engine == 'AUTO' and prefs.language == 'EN'
     assert prefs.mode == 'CONTINUOUS' and prefs.push_to_talk_key
-    assert 0.0 <= prefs.confidence_threshold <= 1.0
+    assert prefs.confidence_threshold == pytest.approx(0.5) and prefs.attention_word == ""
+    options = mod(addon, "voice.listening").engine_settings(prefs)
+    assert options["engine"] is None and options["threshold"] == pytest.approx(0.5)
+    assert options["attention"] == ""
+    prefs.attention_word = "Blender"
+    assert mod(addon, "voice.listening").engine_settings(prefs)["attention"] == "Blender"
+    prefs.mode = 'PUSH_TO_TALK'       # push to talk needs no attention word
+    assert mod(addon, "voice.listening").engine_settings(prefs)["attention"] == ""
+    prefs.mode, prefs.attention_word = 'CONTINUOUS', ""
     url, sha256 = mod(addon, "voice.model_download").download_source(prefs)
     assert url.endswith("vosk-model-small-en-us-0.15.zip") and len(sha256) == 64
 
@@ -763,6 +771,64 @@ def draw_panel(bpy, addon) -> list:
     return log
 
 
+def test_rejected_speech_shows_what_was_heard(blender, addon, wav_dir):
+    """A sentence that is no command: nothing is queued, and the panel says what was heard and
+    why it was not obeyed; the panel names the engine that ran."""
+    bpy = blender
+    scene = bpy.context.scene
+    settings = scene.voice_anim.voice
+    prefs = prefs_of(bpy, addon)
+    prefs.engine, prefs.language, prefs.mode = 'AUTO', 'EN', 'CONTINUOUS'
+    voice = mod(addon, "voice.listening")
+    settings.source = 'WAV_FILE'
+    settings.wav_path = str(espeak("how are you doing today my friend", wav_dir / "sentence.wav"))
+    settings.wav_realtime = False
+    assert bpy.ops.voiceanim.start_listening() == {'FINISHED'}
+    engine = ""
+    try:
+        assert drain_until(voice, lambda: not voice.controller.listening, timeout=90)
+        engine = voice.controller.session.listener.engine if voice.controller.session else ""
+    finally:
+        bpy.ops.voiceanim.stop_listening()
+    assert not queue_items(scene)
+    history = [(h.text, h.note, h.accepted) for h in settings.history]
+    assert history and not any(accepted for _, _, accepted in history), history
+    assert settings.last_text and settings.last_verdict, history
+    line = importlib.import_module(addon + ".panels.voice").heard_line(settings)
+    assert line.startswith(f"heard \u201c{settings.last_text}\u201d: {settings.last_verdict}")
+    label = voice.dependency_check.check(prefs) is not None and voice.dependency_check.engine_label
+    whisper = voice.dependency_check.whisper
+    assert label == ("Whisper + PocketSphinx" if whisper else "PocketSphinx (no download)")
+    if engine:
+        assert engine == ("whisper" if whisper else "pocketsphinx")
+
+
+def test_download_whisper_engine_checks_the_pinned_checksums(blender, addon, server):
+    """Download Whisper Engine from a mirror (the test server) that serves other files under the
+    pinned names: the SHA-256 check refuses them and nothing is installed."""
+    bpy = blender
+    prefs = prefs_of(bpy, addon)
+    dl = mod(addon, "voice.model_download")
+    core = importlib.import_module(addon + ".voice_anim.voice.engine_download")
+    try:
+        wheels = core.engine_wheels()
+    except core.DownloadError:
+        pytest.skip("ctranslate2 publishes no wheel for this platform")
+    for name, *_ in wheels:
+        server.add(f"/mirror/{name}", make_model_zip(marker=name))
+    prefs.whisper_mirror = server.url("/mirror")
+    folder = mod(addon, "voice.model_paths").whisper_dir()
+    try:
+        with pytest.raises(RuntimeError, match="checksum mismatch"):
+            bpy.ops.voiceanim.download_whisper(force=True)
+        assert not core.is_engine(folder)
+        assert [p.name for p in folder.iterdir()] == []
+        assert server.requests[0] == f"/mirror/{wheels[0][0]}"
+        assert dl.downloads.failed
+    finally:
+        prefs.whisper_mirror = ""
+
+
 def test_panel_draws_each_state(blender, addon, wav_dir, server, models):
     bpy = blender
     prefs = prefs_of(bpy, addon)
@@ -830,8 +896,11 @@ def test_preferences_draw(blender, addon):
         prefs_cls.draw(_Holder(CheckedLayout(bpy, log), prefs), bpy.context)
         props = [call["property"] for name, call in log if name == "prop"]
         assert {"engine", "language", "model_dir", "input_device", "confidence_threshold",
-                "mode", "model_url", "model_sha256"} <= set(props)
+                "mode", "model_url", "model_sha256", "whisper_mirror"} <= set(props)
         assert ("push_to_talk_key" in props) == (mode == 'PUSH_TO_TALK')
+        assert ("attention_word" in props) == (mode == 'CONTINUOUS')
+        ops = [call["operator"] for name, call in log if name == "operator"]
+        assert "voiceanim.download_whisper" in ops
         assert "Installed: " in texts(log)
 
 

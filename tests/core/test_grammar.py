@@ -184,3 +184,16 @@ def test_parse_survives_case_punctuation_and_fillers(en, data):
         decorated.append(data.draw(_case)(w))
     text = " ".join(decorated) + data.draw(st.sampled_from(["", "!", ".", "?", " please"]))
     assert en.parse(text) == expected
+
+
+def test_attention_word_prefixes_every_phrase():
+    g = load_grammar("en")
+    a = g.with_attention("Blender")
+    assert g.with_attention("") is g
+    assert all(p.startswith("blender ") for p in a.phrases(["Cube"], ["cheer"]))
+    assert a.parse("Blender, walk.") == {"action": "walk"}
+    assert a.parse("blender go to the cube", ["Cube"]) == {"action": "go_to", "target": "Cube"}
+    assert a.parse("walk") is None and a.parse("blender") is None
+    assert "blender" not in a.garbage()
+    with pytest.raises(SpeechError, match="filler"):
+        g.with_attention("please")

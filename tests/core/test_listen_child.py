@@ -256,7 +256,8 @@ def test_no_process_left_after_stop(tmp_path, stopped):
     listener.start()
     listener.wait_ready(30)
     pid = listener.pid
-    assert state(pid) in ("R", "S") and (pid, state(pid)) in my_children()
+    # the state is read twice: a busy child may be running (R) at one read, sleeping at the other
+    assert state(pid) in ("R", "S") and pid in [c[0] for c in my_children()]
     t0 = time.monotonic()
     listener.stop()
     listener.join(5)

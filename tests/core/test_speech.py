@@ -410,8 +410,13 @@ def test_korean_pocketsphinx_runtime_names(ko_ps_rec):
         ko_ps_rec.set_names([], [])
 
 
-def test_default_engines():
+def test_default_engines(monkeypatch):
+    # English: the Whisper fusion engine when installed, else pocketsphinx (no download)
+    assert speech.default_engine("en") == ("whisper" if speech.whisper_available() else "pocketsphinx")
+    monkeypatch.setattr(speech, "whisper_available", lambda: False)
     assert speech.default_engine("en") == "pocketsphinx"
+    with pytest.raises(SpeechError, match="English only"):
+        speech.make_recognizer("whisper", "ko")
     assert speech.default_engine("ko") == "pocketsphinx"
     assert speech.default_engine("ko", "/some/vosk/model") == "vosk"
     assert speech.default_engine("ja") == "vosk"

@@ -56,10 +56,13 @@ def build_parser() -> argparse.ArgumentParser:
                                 description="Listen for voice commands; JSON events on stdout, "
                                             "JSON control lines on stdin (see the module doc).")
     p.add_argument("--engine", choices=speech.ENGINES, default=None,
-                   help="speech engine (default: pocketsphinx for en, and ko without --model)")
+                   help="speech engine (default: whisper for en when installed, else pocketsphinx; "
+                        "pocketsphinx for ko without --model)")
     p.add_argument("--lang", default="en", help="grammar language: en or ko (default en)")
     p.add_argument("--model", default=None, metavar="DIR", help="model folder (vosk)")
     p.add_argument("--threshold", type=float, default=None, help="confidence threshold")
+    p.add_argument("--attention", default="", metavar="WORD", help="continuous mode: every "
+                   "command must start with this word (\"blender walk\"); default none")
     p.add_argument("--device", default=None, help="input device index or name (default: the "
                    "system's default input)")
     p.add_argument("--wav", default=None, metavar="FILE", help="read this WAV file instead of "
@@ -155,7 +158,8 @@ def build_listener(args) -> speech.Listener:
     names, clips = _json_list(args.names, "--names"), _json_list(args.clips, "--clips")
     grammar = load_grammar(args.lang)
     recognizer = speech.make_recognizer(args.engine, args.lang, args.model, grammar=grammar,
-                                        threshold=args.threshold)
+                                        threshold=args.threshold,
+                                        attention=args.attention if args.mode == "continuous" else "")
     recognizer.set_names(names, clips)
     if args.wav is not None:
         source = speech.WavFileSource(args.wav, realtime=args.realtime)

@@ -46,6 +46,8 @@ def child_args(options: dict, names=(), clips=(), wav: str | None = None, realti
         args += ["--engine", options["engine"]]
     if options.get("model_dir"):
         args += ["--model", str(options["model_dir"])]
+    if options.get("attention"):
+        args += ["--attention", str(options["attention"])]
     if options.get("threshold") is not None:
         args += ["--threshold", repr(float(options["threshold"]))]
     if wav is not None:
@@ -178,6 +180,7 @@ class ChildListener:
         self.missing_words: list[str] = []
         self.restarts = 0
         self.pids: list[int] = []    # every child started, oldest first
+        self.engine = ""                     # the engine the ready child runs
         self.ready = threading.Event()
         self.attempted = threading.Event()   # the first child is ready, or failed
         self._talking = False
@@ -337,6 +340,7 @@ class ChildListener:
             run.ready_at = time.monotonic()
             self.source.start_wall = float(event.get("start_wall") or run.ready_at)
             self.missing_words = list(event.get("missing_words") or [])
+            self.engine = str(event.get("engine") or "")
             self.error = ""
             self.ready.set()
             self.attempted.set()

@@ -145,6 +145,23 @@ class Grammar:
                 if w not in words and not any(c.startswith(w) or w.startswith(c) for c in words
                                               if min(len(c), len(w)) >= 3)]
 
+    def with_attention(self, word: str) -> "Grammar":
+        """This grammar with every phrase preceded by the attention word ("blender walk"):
+        continuous listening can require it, so speech not addressed to Blender fires nothing.
+        "" returns the grammar itself."""
+        if any(t in self.fillers for t in _tokens(word)):
+            raise SpeechError(f"attention word {word!r} is a filler word the parser ignores; "
+                              f"choose another word in the Voice Anim preferences")
+        word = self.normalize(word)
+        if not word:
+            return self
+        commands = [{"command": e["command"], "phrases": [f"{word} {p}" for p in e["phrases"]]}
+                    for e in self.commands]
+        return Grammar(lang=self.lang, commands=commands, slots=self.slots, fillers=self.fillers,
+                       synonyms=self.synonyms, runtime_slots=self.runtime_slots,
+                       garbage_words=[w for w in self.garbage_words if w not in word.split()],
+                       pronunciations=self.pronunciations, path=self.path)
+
     # -- parsing -------------------------------------------------------------------------
     def normalize(self, text: str) -> str:
         """Lower-case, strip punctuation, map synonyms, drop filler words."""

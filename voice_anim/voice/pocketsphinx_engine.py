@@ -268,7 +268,10 @@ class PocketsphinxEngine(Engine):
         g, v = max(h1.score, 1e-300), max(h2.score, 1e-300)
         return (math.log(g) - math.log(v)) / math.log(1.0001) / n_frames
 
-    def finish(self):
+    def search(self) -> tuple[str, str, float | None]:
+        """End the utterance's two searches -> (grammar transcript, verification transcript,
+        margin: grammar minus verification path score per frame). :mod:`.fusion` uses only
+        this; :meth:`finish` adds the rule set of the no-download engine."""
         self.grammar_dec.end_utt()
         self.verify_dec.end_utt()
         self._second = None
@@ -280,6 +283,14 @@ class PocketsphinxEngine(Engine):
         heard = h2.hypstr if h2 else ""
         margin = self._margin(h1, h2, self.grammar_dec.n_frames())
         self.last = {"said": said, "heard": heard, "margin": margin}   # for diagnostics
+        return said, heard, margin
+
+    def audio(self) -> bytes:
+        """The current utterance's int16 audio, as decoded (dithered, tail pad included)."""
+        return b"".join(self._audio)
+
+    def finish(self):
+        said, heard, margin = self.search()
         try:
             return self._decide(said, heard, margin)
         finally:

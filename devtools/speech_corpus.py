@@ -31,7 +31,9 @@ new espeak-ng voices; the flite/festival people; the Speech Commands speakers wh
 the other Speech Commands speakers; the other real speakers) is dealt in the order of
 ``sha1(SPLIT_SALT + speaker)``: 1st, 3rd, ... to report, the others to tuning. espeak-ng voices
 that the project measured or tuned on before this corpus existed (``SEEN_ESPEAK``) are always
-tuning. Only the tuning split may be looked at for any choice; docs/tuning.md, "The evaluation
+tuning, and so are the Speech Commands speakers that a choice looked at before the split existed
+(:func:`looked_at`): a speaker only ever moves from report to tuning. Only the tuning split may
+be looked at for any choice; docs/tuning.md, "The evaluation
 corpus", says the same.
 
 Noise (:func:`mix`): the noise is scaled so that its power over the whole item is ``snr_db``
@@ -153,7 +155,22 @@ def split_table() -> dict[str, str]:
     table.update(deal(stop))
     table.update(deal(set().union(*sc.values()) - stop if sc else ()))
     table.update(deal(OTHER_REAL_SPEAKERS))
+    # speakers an earlier choice looked at move to tuning (never the other way round)
+    table.update({s: "tuning" for s in table if looked_at(s)})
     return table
+
+
+def looked_at(speaker: str) -> bool:
+    """A speaker that a choice looked at before the split existed: the Speech Commands speakers
+    whose id is an even hex number were the fusion engine's development set (docs/tuning.md,
+    "Whisper fusion engine")."""
+    if not speaker.startswith(SC_PREFIX):
+        return False
+    sid = speaker[len(SC_PREFIX):]
+    try:
+        return int(sid, 16) % 2 == 0
+    except ValueError:
+        return False
 
 
 def split_of(speaker: str) -> str:

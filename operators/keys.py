@@ -199,14 +199,19 @@ def write_fcurve(action, data_path: str, index: int, frames, values, group: str 
     if len(values) != len(frames) or not np.all(np.isfinite(values)):
         raise ValueError(f"write_fcurve({data_path!r}[{index}]): {len(values)} finite values "
                          f"needed for {len(frames)} frames")
-    container = _container(action, slot)
+    fcurve = _find_or_new(_container(action, slot), data_path, index, group)
+    _fill_keys(fcurve, frames, values, interpolation)
+    return fcurve
+
+
+def _find_or_new(container, data_path: str, index: int, group: str | None):
+    """The container's curve for ``data_path[index]``; a new one gets ``group``."""
     fcurve = container.fcurves.find(data_path, index=index)
     if fcurve is None:
         fcurve = container.fcurves.new(data_path, index=index)
         grp = _group(container, group)
         if grp is not None:
             fcurve.group = grp
-    _fill_keys(fcurve, frames, values, interpolation)
     return fcurve
 
 
@@ -219,12 +224,7 @@ def insert_key(action, data_path: str, frame: float, values, group: str | None =
     """
     container = _container(action, slot)
     for index, value in enumerate(values):
-        fcurve = container.fcurves.find(data_path, index=index)
-        if fcurve is None:
-            fcurve = container.fcurves.new(data_path, index=index)
-            grp = _group(container, group)
-            if grp is not None:
-                fcurve.group = grp
+        fcurve = _find_or_new(container, data_path, index, group)
         key = fcurve.keyframe_points.insert(frame, float(value), options={'FAST'})
         key.interpolation = interpolation
 

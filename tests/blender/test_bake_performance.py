@@ -13,7 +13,7 @@ import importlib
 import numpy as np
 import pytest
 
-from tests.support.scene import clear_objects, make_character, make_target
+from tests.support.scene import clear_objects, make_character, walking_run
 from tests.support.ui_check import draw
 
 FRAMES = (1, 100)
@@ -27,30 +27,11 @@ def _mod(addon, name):
 def _walking_scene(bpy, addon):
     """Two rig characters and an empty heading for a target; one runs, stops, the other stops
     and waves: walk/run/idle/wave strips with blends, gaps and holds. Baked over FRAMES."""
-    queue = _mod(addon, "command_queue")
-    scene = bpy.context.scene
-    clear_objects(bpy)
-    make_target(bpy, "Target", (4.0, 1.0))
-    rigs = []
-    for i, (x, y) in enumerate([(-5.0, -1.0), (-5.0, 1.5)]):
-        scene.cursor.location = (x, y, 0.0)
-        assert bpy.ops.voiceanim.add_character(name=f"Rig {i + 1}") == {'FINISHED'}
-        rig = bpy.context.view_layer.objects.active
-        rig.voice_anim.nav.goal = "Target"
-        rigs.append(rig)
-    empty = make_character(bpy, "Walker", (-4.0, -3.0))
-    empty.voice_anim.nav.goal = "Target"
-    nav = scene.voice_anim.nav
-    nav.auto_extent = False
-    nav.grid_origin, nav.grid_width, nav.grid_height, nav.cell_size = (-8.0, -6.0), 65, 49, 0.25
-    scene.frame_start, scene.frame_end = FRAMES
-    for frame, command in [(25, {"action": "select", "character": 1}), (25, {"action": "run"}),
-                           (40, {"action": "select", "character": 2}), (40, {"action": "stop"}),
-                           (55, {"action": "play", "clip": "wave"}),
-                           (75, {"action": "select", "character": 1}), (75, {"action": "stop"})]:
-        queue.push_command(scene, command, source="text", frame=frame)
-    assert bpy.ops.voiceanim.bake_simulation() == {'FINISHED'}
-    return rigs, empty
+    commands = [(25, {"action": "select", "character": 1}), (25, {"action": "run"}),
+                (40, {"action": "select", "character": 2}), (40, {"action": "stop"}),
+                (55, {"action": "play", "clip": "wave"}),
+                (75, {"action": "select", "character": 1}), (75, {"action": "stop"})]
+    return walking_run(bpy, _mod(addon, "command_queue"), FRAMES, commands)
 
 
 def _poses(bpy, objects, frames) -> dict:

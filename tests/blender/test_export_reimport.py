@@ -27,7 +27,7 @@ import numpy as np
 import pytest
 
 from tests.support.gltf import glb_animation_times, glb_json, validate_glb
-from tests.support.scene import make_character, make_target
+from tests.support.scene import make_character, walking_run
 from tests.support.ui_check import draw
 from voice_anim.motion.rig import RIG
 
@@ -273,30 +273,11 @@ def _check_fbx_take(bpy, path: Path, name: str) -> None:
 def _baked_run(bpy, addon, frames=(1, 80)):
     """A small demo-like scene: two rigs and an empty walk to a target (one runs, one stops and
     waves), baked by Bake Performance (every frame for the rigs' Euler channels)."""
-    queue = _mod(addon, "command_queue")
-    scene = bpy.context.scene
-    for obj in list(bpy.data.objects):
-        bpy.data.objects.remove(obj)
-    scene.render.fps, scene.render.fps_base = FPS, 1.0
-    make_target(bpy, "Target", (4.0, 1.0))
-    rigs = []
-    for i, (x, y) in enumerate([(-5.0, -1.0), (-5.0, 1.5)]):
-        scene.cursor.location = (x, y, 0.0)
-        assert bpy.ops.voiceanim.add_character(name=f"Rig {i + 1}") == {'FINISHED'}
-        rig = bpy.context.view_layer.objects.active
-        rig.voice_anim.nav.goal = "Target"
-        rigs.append(rig)
-    empty = make_character(bpy, "Walker", (-4.0, -3.0))
-    empty.voice_anim.nav.goal = "Target"
-    nav = scene.voice_anim.nav
-    nav.auto_extent = False
-    nav.grid_origin, nav.grid_width, nav.grid_height, nav.cell_size = (-8.0, -6.0), 65, 49, 0.25
-    scene.frame_start, scene.frame_end = frames
-    for frame, command in [(20, {"action": "select", "character": 1}), (20, {"action": "run"}),
-                           (35, {"action": "select", "character": 2}), (35, {"action": "stop"}),
-                           (45, {"action": "play", "clip": "wave"})]:
-        queue.push_command(scene, command, source="text", frame=frame)
-    assert bpy.ops.voiceanim.bake_simulation() == {'FINISHED'}
+    bpy.context.scene.render.fps, bpy.context.scene.render.fps_base = FPS, 1.0
+    commands = [(20, {"action": "select", "character": 1}), (20, {"action": "run"}),
+                (35, {"action": "select", "character": 2}), (35, {"action": "stop"}),
+                (45, {"action": "play", "clip": "wave"})]
+    rigs, empty = walking_run(bpy, _mod(addon, "command_queue"), frames, commands)
     assert bpy.ops.voiceanim.bake_performance() == {'FINISHED'}
     chars = [*rigs, empty]
     assert all(o.voice_anim.nav.performance is not None for o in chars)

@@ -47,3 +47,29 @@ def make_character(bpy, name, xy, heading=0.0):
     obj.voice_anim.nav.is_character = True
     bpy.context.scene.collection.objects.link(obj)
     return obj
+
+
+def walking_run(bpy, queue, frames, commands):
+    """Two rig characters ("Rig 1", "Rig 2") and an empty ("Walker") heading for a target on a
+    fixed grid, with ``commands`` (``[(frame, command dict)]``) queued and the run baked by Bake
+    Simulation over ``frames``: walk/run/idle/wave strips with blends, gaps and holds."""
+    scene = bpy.context.scene
+    clear_objects(bpy)
+    make_target(bpy, "Target", (4.0, 1.0))
+    rigs = []
+    for i, (x, y) in enumerate([(-5.0, -1.0), (-5.0, 1.5)]):
+        scene.cursor.location = (x, y, 0.0)
+        assert bpy.ops.voiceanim.add_character(name=f"Rig {i + 1}") == {'FINISHED'}
+        rig = bpy.context.view_layer.objects.active
+        rig.voice_anim.nav.goal = "Target"
+        rigs.append(rig)
+    empty = make_character(bpy, "Walker", (-4.0, -3.0))
+    empty.voice_anim.nav.goal = "Target"
+    nav = scene.voice_anim.nav
+    nav.auto_extent = False
+    nav.grid_origin, nav.grid_width, nav.grid_height, nav.cell_size = (-8.0, -6.0), 65, 49, 0.25
+    scene.frame_start, scene.frame_end = frames
+    for frame, command in commands:
+        queue.push_command(scene, command, source="text", frame=frame)
+    assert bpy.ops.voiceanim.bake_simulation() == {'FINISHED'}
+    return rigs, empty

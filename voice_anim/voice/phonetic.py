@@ -46,8 +46,9 @@ def _strip_stress(phones: str) -> list[str]:
 
 
 @lru_cache(maxsize=4)
-def read_cmudict(path: str) -> dict[str, list[str]]:
-    """word -> its first pronunciation's phones (stress marks dropped), read once per path."""
+def cmudict_pronunciations(path: str) -> dict[str, list[str]]:
+    """word -> every pronunciation in a CMUdict-format file (phone strings with stress marks,
+    ``#`` comments dropped), read once per path."""
     table: dict[str, list[str]] = {}
     with open(path, encoding="utf-8") as f:
         for line in f:
@@ -55,9 +56,14 @@ def read_cmudict(path: str) -> dict[str, list[str]]:
             if len(parts) < 2:
                 continue
             word = re.sub(r"\(\d+\)$", "", parts[0])
-            if word not in table:
-                table[word] = _strip_stress(" ".join(p for p in parts[1:] if not p.startswith("#")))
+            table.setdefault(word, []).append(" ".join(p for p in parts[1:] if not p.startswith("#")))
     return table
+
+
+@lru_cache(maxsize=4)
+def read_cmudict(path: str) -> dict[str, list[str]]:
+    """word -> its first pronunciation's phones (stress marks dropped), read once per path."""
+    return {word: _strip_stress(prons[0]) for word, prons in cmudict_pronunciations(path).items()}
 
 
 def default_dict_path() -> str | None:

@@ -27,10 +27,9 @@ import numpy as np
 from ..errors import DependencyMissing, SpeechError
 from . import hangul
 from .grammar import Grammar
+from .phonetic import cmudict_pronunciations
 from .recognizer import Engine
 from .segmenter import SAMPLE_RATE
-
-_PS_DICT: dict[str, dict[str, list[str]]] = {}
 
 
 def _pocketsphinx():
@@ -44,17 +43,7 @@ def _pocketsphinx():
 
 def _cmudict(path: str) -> dict[str, list[str]]:
     """word -> pronunciations (the wheel's cmudict, read once per process)."""
-    if path not in _PS_DICT:
-        table: dict[str, list[str]] = {}
-        with open(path, encoding="utf-8") as f:
-            for line in f:
-                parts = line.split()
-                if len(parts) < 2:
-                    continue
-                word = re.sub(r"\(\d+\)$", "", parts[0])
-                table.setdefault(word, []).append(" ".join(p for p in parts[1:] if not p.startswith("#")))
-        _PS_DICT[path] = table
-    return _PS_DICT[path]
+    return cmudict_pronunciations(path)
 
 
 class PocketsphinxEngine(Engine):

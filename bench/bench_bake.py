@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -172,4 +171,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from voice_anim.cli import exit_process
+
+    exit_process(main())  # bpy can hang or crash in its C++ exit handlers; see exit_process

@@ -246,4 +246,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from voice_anim.cli import exit_process
+
+    exit_process(main())  # bpy can hang or crash in its C++ exit handlers; see exit_process

@@ -35,6 +35,26 @@ _PROFILE = tempfile.mkdtemp(prefix="voice_anim_profile_")
 os.environ["BLENDER_USER_RESOURCES"] = _PROFILE
 
 
+_EXIT_STATUS = [0]
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _EXIT_STATUS[0] = int(exitstatus)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    """Leave a process that imported bpy the way the CLI does (``voice_anim.cli.exit_process``):
+    after pytest's report, the atexit handlers (Blender's own shutdown) and ``os._exit`` with
+    pytest's exit status. bpy's C++ static destructors can deadlock at exit (bpy 4.5: the
+    delayed-file-close thread's condition variable destroyed while that thread waits on it),
+    and bpy 4.2 can segfault there; both come after every result is written."""
+    if "bpy" in sys.modules:
+        from voice_anim.cli import exit_process
+
+        exit_process(_EXIT_STATUS[0])
+
+
 def pytest_report_header(config):
     from importlib.metadata import PackageNotFoundError, version
 

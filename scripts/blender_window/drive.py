@@ -21,11 +21,15 @@ Checks, in order (each one recorded with its time; later checks go on after a fa
   obstacle added mid-run, ended with a simulated Enter: the roots moved and were keyed;
 * ``run_live_esc``: a second run, a command and an obstacle mid-run, ended with a simulated
   ESC: the scene is as it was before the run;
+* ``bake_performance``, ``export_glb``, ``export_fbx``: the Simulate panel's Bake Performance and
+  the Export panel's Export Performance, checked (``drive_export.py``);
 * ``sidebar_tour_1x``, ``sidebar_tour_1.5x``: screenshots of the whole tab, page by page
   (simulated wheel scrolling), at UI scale 1 and 1.5, with the DEFAULT_CLOSED sub-panels
   registered open (``--no-expand`` leaves them closed);
 * ``labels_fit_1x``, ``labels_fit_1.5x``: every text the panels drew during that tour fits its
   column (``fit_check.py``: panels/text.py records text, column width, blf width);
+* ``baked_panels_1x``, ``baked_panels_1.5x``, ``clear_performance``: the Simulate and Export
+  panels drew the baked state during the tour; Clear Baked Keys takes it back (``drive_export.py``);
 * ``alsa_microphone`` (with ``--voice``): sounddevice reads the recording's exact samples from
   ALSA's default capture device;
 * ``voice`` (with ``--voice``): Start Listening on the default microphone (an ALSA ``file``
@@ -53,10 +57,18 @@ import traceback
 
 import bpy
 
-_SPEC = importlib.util.spec_from_file_location(
-    "fit_check", os.path.join(os.path.dirname(os.path.abspath(__file__)), "fit_check.py"))
-fit_check = importlib.util.module_from_spec(_SPEC)
-_SPEC.loader.exec_module(fit_check)
+
+def _sibling(name):
+    """A module next to this file (Blender's --python puts no folder of ours on sys.path)."""
+    spec = importlib.util.spec_from_file_location(
+        name, os.path.join(os.path.dirname(os.path.abspath(__file__)), f"{name}.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+fit_check, drive_export, state = _sibling("fit_check"), _sibling("drive_export"), _sibling("scene_state")
+root_keys, scene_state, state_diff = state.root_keys, state.scene_state, state.state_diff
 
 EXT = "bl_ext.user_default.voice_anim"
 TAB = "Voice Anim"
@@ -190,90 +202,6 @@ def screenshot(name):
 
 def characters():
     return list(ext("operators.navigation.scene_io").characters(bpy.context.scene))
-
-
-def fcurves(obj):
-    """F-curves of the object's active action, Blender 4.2-5.x (with or without slots)."""
-    ad = obj.animation_data
-    if ad is None or ad.action is None:
-        return []
-    action = ad.action
-    if hasattr(action, "layers") and len(getattr(action, "slots", ())) > 0:
-        slot = getattr(ad, "action_slot", None) or action.slots[0]
-        out = []
-        for layer in action.layers:
-            for strip in layer.strips:
-                bag = strip.channelbag(slot)
-                if bag is not None:
-                    out.extend(bag.fcurves)
-        return out
-    return list(getattr(action, "fcurves", ()))
-
-
-def root_keys(obj):
-    """{(data_path, index): [(frame, value), ...]} of the object's location/rotation curves."""
-    out = {}
-    for fc in fcurves(obj):
-        if fc.data_path in {"location", "rotation_euler", "rotation_quaternion"}:
-            out[(fc.data_path, fc.array_index)] = [tuple(round(v, 5) for v in k.co)
-                                                   for k in fc.keyframe_points]
-    return out
-
-
-def rna_values(group):
-    """{name: value} of the simple properties of an RNA struct (a property group)."""
-    if group is None:
-        return {}
-    out = {}
-    for prop in group.bl_rna.properties:
-        if prop.identifier == "rna_type" or prop.type not in {'BOOLEAN', 'INT', 'FLOAT',
-                                                              'STRING', 'ENUM'}:
-            continue
-        value = getattr(group, prop.identifier)
-        if prop.type == 'FLOAT':
-            value = round(value, 5) if not getattr(prop, "is_array", False) else \
-                tuple(round(v, 5) for v in value)
-        elif getattr(prop, "is_array", False):
-            value = tuple(value)
-        out[prop.identifier] = value
-    return out
-
-
-def scene_state():
-    """What a cancelled run must give back, compared with == (rounded floats)."""
-    scene = bpy.context.scene
-    objs = {}
-    for obj in scene.objects:
-        ad = obj.animation_data
-        objs[obj.name] = {
-            "location": tuple(round(v, 5) for v in obj.location),
-            "rotation": tuple(round(v, 5) for v in obj.rotation_euler),
-            "rotation_mode": obj.rotation_mode,
-            "action": ad.action.name if ad and ad.action else None,
-            "tracks": [(t.name, t.mute, len(t.strips)) for t in ad.nla_tracks] if ad else [],
-            "keys": {f"{p}[{i}]": v for (p, i), v in root_keys(obj).items()},
-            "nav": rna_values(getattr(getattr(obj, "voice_anim", None), "nav", None)),
-        }
-    queue = [(i.payload, i.frame, i.source) for i in scene.voice_anim.commands.items]
-    return {"objects": objs, "queue": queue, "frame": scene.frame_current,
-            "run_report": scene.voice_anim.nav.run_report,
-            "actions": sorted(a.name for a in bpy.data.actions)}
-
-
-def state_diff(a, b, path=""):
-    """Short list of the differences between two scene_state() dicts."""
-    out = []
-    if isinstance(a, dict) and isinstance(b, dict):
-        for k in sorted(set(a) | set(b), key=str):
-            if k not in a:
-                out.append(f"{path}/{k}: added")
-            elif k not in b:
-                out.append(f"{path}/{k}: removed")
-            else:
-                out.extend(state_diff(a[k], b[k], f"{path}/{k}"))
-    elif a != b:
-        out.append(f"{path}: {str(a)[:80]} -> {str(b)[:80]}")
-    return out
 
 
 class CheckError(Exception):
@@ -747,10 +675,15 @@ def steps():
     yield from run_check("typed_commands", check_typed_commands)
     yield from run_check("run_live_enter", check_run_live_enter)
     yield from run_check("run_live_esc", check_run_live_esc)
+    baked = yield from drive_export.steps(run_check)
     if tab:
         for scale in (1.0, 1.5):
             yield from run_check(f"sidebar_tour_{scale:g}x", check_sidebar_tour(scale))
             yield from run_check(f"labels_fit_{scale:g}x", check_labels_fit(scale))
+            yield from run_check(f"baked_panels_{scale:g}x",
+                                 drive_export.check_panels(scale, RESULT.get("labels", {})))
+    if baked:
+        yield from run_check("clear_performance", drive_export.check_clear_performance)
     if ARGS.voice:
         yield from run_check("alsa_microphone", check_alsa_microphone)
         yield from run_check("voice", check_voice, xfail=_voice_xfail)
@@ -772,6 +705,8 @@ def finish():
     os._exit(0 if RESULT["ok"] else 1)   # quit_blender always exits 0
 
 
+drive_export.bind(op=op, ext=ext, expect=expect, characters=characters, window=window, redraw=redraw,
+                  screenshot=screenshot, scene_state=scene_state, state_diff=state_diff, args=ARGS)
 _gen = steps()
 
 

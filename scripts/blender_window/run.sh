@@ -84,7 +84,7 @@ if [ "$STRIP" = 1 ]; then
 else
   cp "$ZIP" "$VA/voice_anim.zip"
 fi
-cp "$HERE/drive.py" "$HERE/fit_check.py" "$HERE/inner.sh" "$VA/"
+cp "$HERE/drive.py" "$HERE/drive_export.py" "$HERE/scene_state.py" "$HERE/fit_check.py" "$HERE/inner.sh" "$VA/"
 cp "$BVH" "$VA/mocap/"
 if [ "$VOICE" = 1 ]; then
   command -v sox >/dev/null 2>&1 || die "sox is needed on the host for the microphone file"

@@ -365,16 +365,22 @@ def _track(anim, name: str):
     return next((t for t in anim.nla_tracks if t.name == name), None)
 
 
-def _hook(obj, action, state: dict) -> None:
-    """Make ``action`` play alone on ``obj`` (the tracks in ``state`` muted / un-soloed)."""
-    anim = obj.animation_data or obj.animation_data_create()
+def _set_tracks(anim, state: dict, baked: bool) -> None:
+    """The run's tracks while a performance plays (``baked``: the tracks in ``state`` muted, its
+    solo track un-soloed), or as the run left them."""
     for name in state.get("muted", []):
         track = _track(anim, name)
         if track is not None:
-            track.mute = True
+            track.mute = baked
     solo = _track(anim, state.get("solo") or "")
     if solo is not None:
-        solo.is_solo = False
+        solo.is_solo = not baked
+
+
+def _hook(obj, action, state: dict) -> None:
+    """Make ``action`` play alone on ``obj`` (the tracks in ``state`` muted / un-soloed)."""
+    anim = obj.animation_data or obj.animation_data_create()
+    _set_tracks(anim, state, baked=True)
     source = bpy.data.actions.get(state.get("source") or "")
     if source is not None:
         source.use_fake_user = True   # nothing else uses it while the performance plays
@@ -430,13 +436,7 @@ def unbake(obj, remove: bool = True):
     nav.performance = None
     anim = obj.animation_data
     if anim is not None:
-        for name in state.get("muted", []):
-            track = _track(anim, name)
-            if track is not None:
-                track.mute = False
-        solo = _track(anim, state.get("solo") or "")
-        if solo is not None:
-            solo.is_solo = True
+        _set_tracks(anim, state, baked=False)
         if anim.action == action:
             source = bpy.data.actions.get(state.get("source") or "")
             keys.set_action(obj, source, keys.slot_by_handle(source, state.get("slot")))

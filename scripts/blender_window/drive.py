@@ -706,7 +706,8 @@ def finish():
 
 
 drive_export.bind(op=op, ext=ext, expect=expect, characters=characters, window=window, redraw=redraw,
-                  screenshot=screenshot, scene_state=scene_state, state_diff=state_diff, args=ARGS)
+                  screenshot=screenshot, scene_state=scene_state, state_diff=state_diff, log=log,
+                  args=ARGS)
 _gen = steps()
 
 

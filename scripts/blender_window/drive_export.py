@@ -128,10 +128,28 @@ def _file_browser():
 
 
 def _in_browser(found, fn):
+    """fn() in the file browser's context (its window's screen is a temporary one, which
+    temp_override refuses as ``screen=``: it comes with the window)."""
     win, area = found
     region = next(r for r in area.regions if r.type == 'WINDOW')
-    with bpy.context.temp_override(window=win, screen=win.screen, area=area, region=region):
+    with bpy.context.temp_override(window=win, area=area, region=region):
         return fn()
+
+
+def _close_browser():
+    """Cancel a file browser left open (so no later screenshot shows it); whether it closed."""
+    for close in (bpy.ops.file.cancel, bpy.ops.wm.window_close):
+        found = _file_browser()
+        if found is None:
+            return True
+        try:
+            _in_browser(found, close)
+        except (RuntimeError, TypeError) as err:
+            D.log(f"closing the file browser with {close.idname()}: {err}")
+        end = time.perf_counter() + 3.0
+        while _file_browser() is not None and time.perf_counter() < end:
+            yield 0.2
+    return _file_browser() is None
 
 
 def _set_directory(params, folder: str) -> None:
@@ -175,9 +193,8 @@ def check_export_file_browser():
         D.expect(files == want, f"the folder chosen in the file browser holds {files}, expected {want}")
         sizes = [_check_file(os.path.join(folder, name), fmt) for name in files]
     finally:
-        if _file_browser() is not None:
-            _in_browser(_file_browser(), bpy.ops.file.cancel)
-            yield 0.5
+        closed = yield from _close_browser()
+    D.expect(closed, "the file browser stays open")
     return (f"the button's file browser ({fmt}, {scope}) wrote {len(files)} file(s) into "
             f"{folder}: " + ", ".join(f"{n} {s / 1024:.0f} KiB" for n, s in zip(files, sizes, strict=True)))
 

@@ -33,7 +33,7 @@ def draw_bake_performance(layout, fit, scene) -> None:
     col = box.column()
     col.use_property_split = True
     col.use_property_decorate = False
-    inner.split_prop(col, nav, "performance_every_frame")
+    inner.split_prop(col, nav, "performance_every_frame", text="Every Frame")
     row = col.row()
     row.enabled = not nav.performance_every_frame
     inner.split_prop(row, nav, "performance_tolerance")

@@ -79,11 +79,13 @@ class VOICEANIM_PT_voice(VoiceAnimPanel, Panel):
             row.label(text="Not listening", icon='PAUSE')
         problems = dependency_check.get(prefs)
         engine = getattr(getattr(controller.session, "listener", None), "engine", "") if listening else ""
-        row.label(text=f"{ENGINE_LABELS.get(engine, '') or dependency_check.engine_label} "
-                       f"\u00b7 {prefs.language.lower()}")
+        fit = Fit(context, "Voice")
+        # on a line of its own: "Whisper + PocketSphinx" or "PocketSphinx (no download)" and the
+        # language do not fit beside the listening state in a narrow sidebar
+        fit.box().label(box, f"{ENGINE_LABELS.get(engine, '') or dependency_check.engine_label} "
+                             f"\u00b7 {prefs.language.lower()}")
         box.progress(factor=settings.input_level, type='BAR',
                      text=f"Input level {settings.input_level:.0%}")
-        fit = Fit(context, "Voice")
         if settings.last_text:
             fit.box().label(box, heard_line(settings), icon='OUTLINER_DATA_SPEAKER')
         if settings.status:

@@ -100,7 +100,9 @@ def _remove_folders(made) -> None:
             p.rmdir()
 
 
-def _targets(objects, folder: Path, ext: str, overwrite: bool) -> list[Path]:
+def target_paths(objects, folder: Path, ext: str, overwrite: bool) -> list[Path]:
+    """The file each character is written to (``<name><ext>``; a name that differs from another
+    only in case gets ``-2``, ``-3``…); without ``overwrite`` an existing one is refused."""
     paths, seen = [], set()
     for obj in objects:
         stem, n = file_name(obj), 1
@@ -136,7 +138,7 @@ def export_performance(context, objects, directory, fmt, *, overwrite=False, roo
     ext, writer, _ = FORMATS[fmt]
     folder, made = _check_folder(directory)
     try:
-        paths = _targets(objects, folder, ext, overwrite)
+        paths = target_paths(objects, folder, ext, overwrite)
     except ExportError:
         _remove_folders(made)
         raise

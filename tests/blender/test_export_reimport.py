@@ -238,15 +238,21 @@ def _report(label, results):
                                             ("BVH", False)])
 def test_keyed_performance_survives_the_round_trip(blender, addon, tmp_path, fmt, root_bone):
     bpy = blender
-    chars = _keyed_scene(bpy, addon)
+    _round_trip(bpy, addon, _keyed_scene(bpy, addon), tmp_path, fmt, root_bone, "")
+
+
+def _round_trip(bpy, addon, chars, tmp_path, fmt, root_bone, label) -> dict:
+    """Export ``chars``, import each file, and check it: within tolerance of the original, and a
+    .glb valid with one animation, an .fbx with one take, both named after the character."""
     results = _export_and_compare(bpy, addon, chars, tmp_path, fmt, root_bone)
-    _report(f"{fmt}{'+root' if root_bone else ''}", results)
+    _report(f"{label}{fmt}{'+root' if root_bone else ''}", results)
     for name, (errors, _, path) in results.items():
         assert within_tolerance(errors), (name, errors)
         if fmt == "GLB":
             _check_glb(path, name, bpy.context.scene)
         if fmt == "FBX":
             _check_fbx_take(bpy, path, name)
+    return results
 
 
 def _check_glb(path: Path, name: str, scene) -> None:
@@ -289,17 +295,9 @@ def _baked_run(bpy, addon, frames=(1, 80)):
 def test_baked_run_survives_the_round_trip(blender, addon, tmp_path, fmt, root_bone):
     """The issue's check: a baked run, exported, imported by Blender, compared frame by frame."""
     bpy = blender
-    chars = _baked_run(bpy, addon)
-    results = _export_and_compare(bpy, addon, chars, tmp_path, fmt, root_bone)
-    _report(f"baked {fmt}{'+root' if root_bone else ''}", results)
-    for name, (errors, imported, path) in results.items():
-        assert within_tolerance(errors), (name, errors)
-        if fmt == "GLB":
-            _check_glb(path, name, bpy.context.scene)
-        if fmt == "FBX":
-            _check_fbx_take(bpy, path, name)
-        if name == "Walker" and fmt == "BVH":
-            assert imported["names"] == ["Walker"]    # an empty: a BVH of one joint
+    results = _round_trip(bpy, addon, _baked_run(bpy, addon), tmp_path, fmt, root_bone, "baked ")
+    if fmt == "BVH":
+        assert results["Walker"][1]["names"] == ["Walker"]    # an empty: a BVH of one joint
     travelled = {n: np.linalg.norm(np.diff(r[1]["pos"][_root_name(r[1])], axis=0), axis=1).sum()
                  for n, r in results.items()}
     assert min(travelled.values()) > 2.0, travelled   # the imported roots really travel

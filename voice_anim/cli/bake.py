@@ -242,8 +242,7 @@ def _refuse_existing_exports(module: str, scene, args) -> None:
     scene_io = importlib.import_module(module + ".operators.navigation.scene_io")
     ext = formats.FORMATS[args.format.upper()][0]
     folder = Path(args.export).resolve()
-    for obj in scene_io.characters(scene):
-        path = folder / f"{export.file_name(obj)}{ext}"
+    for path in export.target_paths(scene_io.characters(scene), folder, ext, overwrite=True):
         if path.exists():
             raise VoiceAnimError(f"{path} already exists: pass --overwrite to replace it, or "
                                  f"pick another --export folder")

@@ -41,11 +41,6 @@ def _pocketsphinx():
     return pocketsphinx
 
 
-def _cmudict(path: str) -> dict[str, list[str]]:
-    """word -> pronunciations (the wheel's cmudict, read once per process)."""
-    return cmudict_pronunciations(path)
-
-
 class PocketsphinxEngine(Engine):
     """Grammar FSG search + garbage-word n-gram verification search (see module docstring)."""
 
@@ -123,7 +118,7 @@ class PocketsphinxEngine(Engine):
             raise SpeechError(f"pocketsphinx model folder {base} has no acoustic model (mdef) or "
                               f"cmudict-en-us.dict; choose the folder of an en-us model")
         self.hmm, self.dict_path = str(hmm), str(dict_path)
-        self.pron = dict(_cmudict(self.dict_path))
+        self.pron = dict(cmudict_pronunciations(self.dict_path))   # a copy: the cached table stays as read
         for word, extra in grammar.pronunciations.items():
             # non-US variants (British "faster" F AA S T AH...); cmudict is American English
             self.pron[word] = self.pron.get(word, []) + [p for p in extra if p not in self.pron.get(word, [])]

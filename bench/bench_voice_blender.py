@@ -136,11 +136,12 @@ def in_process_session(wav: str, ends: list[float], commands, engine: str = "poc
         if rec.command is not None:
             times.append((rec.wall_time, rec.command))
     speech_ends = [source.start_wall + e for e in ends]
-    return score([], times, speech_ends, commands)[3]
+    return score([], times, speech_ends, commands, report=False)[3]
 
 
-def score(arrivals, core_times, speech_ends, commands):
-    """Match each queued command to the utterance whose speech ended last before it."""
+def score(arrivals, core_times, speech_ends, commands, report=True):
+    """Match each queued command to the utterance whose speech ended last before it
+    (``report``: print the wrong and missed ones; off where only ``core_times`` count)."""
     def owner(t):
         idx = [i for i, e in enumerate(speech_ends) if e <= t]
         return idx[-1] if idx else None
@@ -158,7 +159,7 @@ def score(arrivals, core_times, speech_ends, commands):
             said = commands[i][0] if i is not None else "(before any speech)"
             print(f"  wrong: said {said!r}, queued {cmd}")
     for i, (text, _) in enumerate(commands):
-        if i not in credited:
+        if report and i not in credited:
             print(f"  missed: {text!r}" + (" (first utterance of the session)" if i == 0 else ""))
     for t, cmd in core_times:
         i = owner(t)

@@ -118,10 +118,11 @@ class VOICEANIM_AP_preferences(AddonPreferences):
     confidence_threshold: FloatProperty(
         name="Confidence Threshold", min=0.0, max=1.0, default=0.5, subtype='FACTOR',
         description="A command is obeyed only when its confidence reaches this; below, it is "
-                    "shown in the history, not obeyed. Whisper engine: how much Whisper agrees "
-                    "with the command the grammar search found (1 = it heard exactly that; 0.5 "
-                    "= the tuned boundary). PocketSphinx / Vosk: how well the engine's second "
-                    "search supports it. Higher: fewer false commands, more repeats")
+                    "shown in the history, not obeyed. Whisper engine: the probability that the "
+                    "command is what was said, from the evidence of both recognizers (1 = Whisper "
+                    "wrote exactly that; 0.5 = a false command weighed as four missed ones). "
+                    "PocketSphinx / Vosk: how well the engine's second search supports it. "
+                    "Higher: fewer false commands, more repeats")
     attention_word: StringProperty(
         name="Attention Word", default="",
         description="Continuous mode only: a command must start with this word (\"Blender, "

@@ -6,7 +6,7 @@ import pytest
 
 from devtools import audio
 from voice_anim.voice import speech
-from voice_anim.voice.fusion import PHONE_SCALE, likelihood_score, sound_score
+from voice_anim.voice.fusion import LR_FLOOR, TRANSCRIPT_FLOOR, WEIGHTS, candidate_features, probability
 from voice_anim.voice.sources import read_wav
 
 pytest.importorskip("pocketsphinx")
@@ -23,11 +23,23 @@ def hear(rec, path):
     return speech.recognize_utterance(rec, read_wav(path))
 
 
-def test_scores_are_calibrated_at_one_half():
-    assert sound_score(0.0) == 1.0 and sound_score(PHONE_SCALE) == pytest.approx(0.5)
-    assert sound_score(1.0) == 0.0
-    assert likelihood_score(0.0) == 1.0 and likelihood_score(5.0) == 1.0
-    assert likelihood_score(-3.0) == pytest.approx(0.5) and likelihood_score(float("-inf")) == 0.0
+def test_evidence_moves_the_probability_the_right_way():
+    """Closer in phones, likelier under Whisper, proposed by the grammar search and close to
+    what the verification search heard: each makes a candidate more probable."""
+    base = candidate_features(0.4, -5.0, True, 0.5, -1.0)
+    p = probability(base)
+    assert 0.0 < p < 1.0
+    assert probability(candidate_features(0.1, -5.0, True, 0.5, -1.0)) > p
+    assert probability(candidate_features(0.4, -1.0, True, 0.5, -1.0)) > p
+    assert probability(candidate_features(0.4, -5.0, False, 0.5, -1.0)) < p
+    assert probability(candidate_features(0.4, -5.0, True, 0.1, -1.0)) > p
+    # a veto by a transcript Whisper is sure of weighs more
+    assert probability(candidate_features(0.4, -5.0, True, 0.5, -0.1)) < p
+    # Whisper hearing nothing is the floor
+    assert candidate_features(1.0, float("-inf"), False, 1.0, -9.0) == {
+        "distance": 1.0, "log_ratio": LR_FLOOR, "grammar": 0.0, "verify_distance": 1.0,
+        "transcript": TRANSCRIPT_FLOOR}
+    assert set(WEIGHTS) == set(base)
 
 
 def test_automatic_engine_is_whisper_when_installed(rec):

@@ -8,32 +8,40 @@ Two recognizers with opposite strengths hear every utterance:
 * **Whisper** (:mod:`.whisper_engine`), trained on real speech, writes what was said ("Turn on
   the light."), but writes synthetic or accented commands as other words ("Select Comic 2.").
 
-A command fires only when the evidence is on its side. Two scores measure how much Whisper
-supports a command phrase *c* given its own transcript *T*, each mapped to 0..1 so that 0.5 is
-the calibrated boundary (docs/tuning.md, PHONE_SCALE / LR_SCALE):
+A command fires only when the evidence is on its side. For each candidate phrase *c* the
+engine measures five things, each a principled score rather than a tuned rule:
 
-* **sound agreement** ``1 - d / (2 * PHONE_SCALE)``, with *d* the phone distance between *T*
-  and *c* (:mod:`.phonetic`): "Tom left" sounds like "turn left";
-* **likelihood ratio** ``2 ** (lr / LR_SCALE)``, with *lr* = (log P(c | audio) - log P(T | audio))
-  / words of *c*, both under Whisper (forced decoding): how much less likely Whisper finds the
-  command than what it wrote; 1 when *T* is *c*.
+* **phone distance** *d* between Whisper's transcript *T* and *c* (:mod:`.phonetic`): "Tom
+  left" sounds like "turn left";
+* **Whisper's likelihood ratio against its free decode** *lr* = (log P(c | audio) -
+  log P(T | audio)) / words of *c*, both under Whisper (forced decoding): how much less likely
+  Whisper finds the command than what it wrote; 0 when *T* is *c*;
+* **the grammar search's vote**: whether *c* is the phrase the grammar search chose (*g*);
+* **the verification search's agreement** *v*: the phone distance between *c* and what
+  pocketsphinx's free search heard on the same audio (an n-gram of the command words among
+  ~500 common English words), 1 when it heard nothing;
+* **Whisper's confidence in its transcript** *t*: the mean log-probability of its tokens (a
+  veto by a transcript Whisper is unsure of weighs less).
 
-The decision, with *g* the grammar search's command:
+They are combined by one logistic model, P(c is what was said) = sigmoid(w . features + b),
+whose few weights (``WEIGHTS``) were fitted on the tuning split of the evaluation corpus by
+``devtools/fusion_fit.py`` (docs/tuning.md, "Fusion weights"). The decision:
 
 1. *T* parses strictly as a command (the grammar's own parser): that command, confidence 1.
-2. *g* exists: confidence = the larger of the two scores for *g*'s phrase (one independent
-   confirmation is enough for what the grammar search proposed).
-3. otherwise, or when step 2 scores below 0.5: the phrase closest in phones to *T* (a
-   "rescue", a command the grammar search did not propose) with confidence = the smaller of
-   the two scores (it needs both).
+2. otherwise the candidates are *g* and the phrase nearest in phones to *T* (a "rescue": a
+   command the grammar search did not propose); the more probable one is the answer, with
+   that probability as its confidence.
 
 The recognizer rejects a command whose confidence is below its threshold (the preferences'
-*Confidence Threshold*, default 0.5): that threshold is the only knob, and it means "how much
-Whisper must agree". The text shown is always Whisper's transcript, so a rejected utterance
-says what was heard ("heard 'turn on the light': not a command").
+*Confidence Threshold*, default 0.5): that threshold is the only knob, and it means "the
+model's probability that the command is what was said" (fitted with false accepts weighed
+four times, so that 0.5 is the boundary at which one false command costs four missed ones).
+The text shown is always Whisper's transcript, so a rejected utterance says what was heard
+("heard 'turn on the light': not a command").
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -44,11 +52,16 @@ from .pocketsphinx_engine import PocketsphinxEngine
 from .recognizer import Engine
 from .whisper_engine import WhisperTranscriber
 
-#: phone distance at which sound agreement is 0.5. See docs/tuning.md, PHONE_SCALE.
-PHONE_SCALE = 0.3
-#: per-word log-likelihood ratio (nats) at which the likelihood score is 0.5. See
-#: docs/tuning.md, LR_SCALE.
-LR_SCALE = 3.0
+#: logistic weights of a candidate's evidence, and the bias; fitted on the tuning split by
+#: devtools/fusion_fit.py. See docs/tuning.md, Fusion weights.
+WEIGHTS = {"distance": -5.051, "log_ratio": 0.449, "grammar": 1.385, "verify_distance": -3.548,
+           "transcript": -1.021}
+BIAS = 2.604
+#: the likelihood ratio is clipped here (per word, nats): beyond it one more nat says nothing
+#: new, and Whisper hearing nothing counts as the floor
+LR_FLOOR = -15.0
+#: Whisper's mean token log-probability is clipped here (below it, a transcript is a guess)
+TRANSCRIPT_FLOOR = -5.0
 
 
 @dataclass
@@ -57,25 +70,34 @@ class Evidence:
 
     grammar_phrase: str = ""          # the grammar search's phrase ("" when it parses as nothing)
     transcript: str = ""              # Whisper's transcript
+    verify_transcript: str = ""       # the verification search's
     phrase: str = ""                  # the phrase decided on ("" = none)
     phone_distance: float = 1.0       # between the transcript and ``phrase``
     log_ratio: float = float("-inf")  # per word, ``phrase`` vs the transcript, under Whisper
     route: str = ""                   # "transcript" / "agree" / "rescue" / ""
     scores: dict = field(default_factory=dict)
+    candidates: dict = field(default_factory=dict)   # phrase -> candidate_features
 
 
-def sound_score(distance: float) -> float:
-    """Sound agreement 0..1 (0.5 at PHONE_SCALE)."""
-    return float(np.clip(1.0 - distance / (2.0 * PHONE_SCALE), 0.0, 1.0))
+def candidate_features(distance: float, log_ratio: float, from_grammar: bool,
+                       verify_distance: float, transcript_logprob: float) -> dict[str, float]:
+    """The evidence for one candidate phrase, as the model reads it (see the module docstring)."""
+    lr = max(log_ratio, LR_FLOOR) if np.isfinite(log_ratio) else LR_FLOOR
+    t = float(np.clip(transcript_logprob, TRANSCRIPT_FLOOR, 0.0))
+    return {"distance": float(distance), "log_ratio": float(lr), "grammar": float(from_grammar),
+            "verify_distance": float(verify_distance), "transcript": t}
 
 
-def likelihood_score(log_ratio: float) -> float:
-    """Likelihood-ratio agreement 0..1 (0.5 at -LR_SCALE nats per word, 1 at >= 0)."""
-    return float(min(1.0, 2.0 ** (log_ratio / LR_SCALE))) if np.isfinite(log_ratio) else 0.0
+def probability(features: dict[str, float], weights: dict[str, float] | None = None,
+                bias: float | None = None) -> float:
+    """P(the candidate is what was said) under the logistic model."""
+    weights = WEIGHTS if weights is None else weights
+    z = (BIAS if bias is None else bias) + sum(w * features[k] for k, w in weights.items())
+    return float(1.0 / (1.0 + np.exp(-z)))
 
 
 class FusionEngine(Engine):
-    """The grammar search (:class:`PocketsphinxEngine`'s two searches, without its rule set)
+    """The grammar search (:class:`PocketsphinxEngine`'s grammar search, without its rule set)
     fused with Whisper; implements the :class:`~.recognizer.Engine` hooks."""
 
     engine = "whisper"
@@ -90,7 +112,6 @@ class FusionEngine(Engine):
         self.names: list[str] = []
         self.clips: list[str] = []
         self.last = Evidence()
-        self.threshold = 0.5    # the recognizer's; decides which scores are worth computing
 
     @property
     def missing_words(self) -> list[str]:
@@ -108,7 +129,7 @@ class FusionEngine(Engine):
 
     def finish(self):
         self.search.voiced_frames = getattr(self, "voiced_frames", 0)
-        said, _heard, _margin = self.search.search()
+        said, heard, _margin = self.search.search()
         audio = np.frombuffer(self.search.audio(), np.int16)
         self.search._audio = []
         g_command = self.grammar.parse(said, self.names, self.clips) if said else None
@@ -116,16 +137,17 @@ class FusionEngine(Engine):
         # median latency worse (docs/tuning.md, Latency)
         encoded = self.whisper.encode(audio)
         transcript = self.whisper.transcribe(encoded=encoded)
-        ev = self.decide(g_command, self.grammar.normalize(said) if g_command else "", transcript, encoded)
+        ev = self.decide(g_command, self.grammar.normalize(said) if g_command else "", transcript, encoded,
+                         re.sub(r"\(\d+\)", "", heard))
         self.last = ev
         command = self.grammar.parse(ev.phrase, self.names, self.clips) if ev.phrase else None
         conf = ev.scores.get("confidence", 0.0)
         reason = "" if command is not None else "not a command"
         return transcript.text, command, conf, reason
 
-    def decide(self, g_command, g_phrase: str, transcript, encoded) -> Evidence:
-        """The three steps of the module docstring."""
-        ev = Evidence(grammar_phrase=g_phrase, transcript=transcript.text)
+    def decide(self, g_command, g_phrase: str, transcript, encoded, heard: str = "") -> Evidence:
+        """The two steps of the module docstring (``heard``: the verification search's transcript)."""
+        ev = Evidence(grammar_phrase=g_phrase, transcript=transcript.text, verify_transcript=heard)
         w_command = self.grammar.parse(transcript.text, self.names, self.clips)
         if w_command is not None:
             ev.phrase, ev.phone_distance, ev.log_ratio, ev.route = \
@@ -134,25 +156,20 @@ class FusionEngine(Engine):
             return ev
         phrases = self.grammar.phrases(self.names, self.clips)
         ranked = self.matcher.ranked(transcript.text, phrases) if transcript.text else []
-        nearest = ranked[0][0] if ranked else ""
         dist = dict(ranked)
-        sound = {p: sound_score(dist.get(p, 1.0)) for p in (g_phrase, nearest) if p}
-        # Whisper's likelihood ratio (a forced decode, ~0.1 s) only where it can change the
-        # decision: the grammar's phrase when its sound agreement is short of the threshold,
-        # a rescue candidate whose sound agreement reaches it
-        need = [p for p in dict.fromkeys((g_phrase, nearest)) if p and (
-            sound[p] < self.threshold if p == g_phrase else sound[p] >= self.threshold)]
-        ratio = self._log_ratios(encoded, need, transcript)
+        candidates = [p for p in dict.fromkeys((g_phrase, ranked[0][0] if ranked else "")) if p]
+        ratio = self._log_ratios(encoded, candidates, transcript)
+        verify = dict(self.matcher.ranked(heard, candidates)) if heard.strip() else {}
         best = (0.0, "", "")
-        if g_phrase:
-            best = (max(sound[g_phrase], likelihood_score(ratio.get(g_phrase, float("-inf")))), g_phrase, "agree")
-        if nearest and nearest != g_phrase:
-            conf = min(sound[nearest], likelihood_score(ratio.get(nearest, float("-inf"))))
+        for p in candidates:
+            feats = candidate_features(dist.get(p, 1.0), ratio.get(p, float("-inf")), p == g_phrase,
+                                       verify.get(p, 1.0), transcript.avg_logprob)
+            ev.candidates[p] = feats
+            conf = probability(feats)
             if conf > best[0]:
-                best = (conf, nearest, "rescue")
+                best = (conf, p, "agree" if p == g_phrase else "rescue")
         conf, phrase, route = best
-        ev.scores = {"confidence": conf, **{f"lr {p}": round(r, 2) for p, r in ratio.items() if np.isfinite(r)},
-                     **{f"d {p}": round(dist.get(p, 1.0), 2) for p in sound}}
+        ev.scores = {"confidence": conf, **{f"p {p}": round(probability(f), 3) for p, f in ev.candidates.items()}}
         if phrase:
             ev.phrase, ev.phone_distance, ev.route = phrase, dist.get(phrase, 1.0), route
             ev.log_ratio = ratio.get(phrase, float("-inf"))

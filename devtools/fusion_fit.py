@@ -40,6 +40,7 @@ def measure(every: int, window: int | None = None) -> list[dict]:
     rec = speech.make_recognizer("whisper", "en")
     if window:
         rec.engine.whisper.window = window
+    rec.engine.lazy_verify = False        # every feature of every candidate
     grammar, rows = rec.grammar, []
     items = speech_corpus.items("en", "tuning")[::every]
     for i, it in enumerate(items):

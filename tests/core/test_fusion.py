@@ -104,3 +104,28 @@ def test_a_broken_whisper_install_falls_back_to_pocketsphinx_when_not_chosen(mon
     assert "using pocketsphinx alone" in capsys.readouterr().err
     with pytest.raises(OSError, match="libctranslate2"):
         speech.make_recognizer("whisper", "en")
+
+
+def test_the_verification_search_runs_only_when_it_can_change_the_decision(rec):
+    """Lazy or not, the same decisions; a transcript that parses needs no verification."""
+    if not audio.have_espeak():
+        pytest.skip("espeak-ng is not installed")
+    said = [("undo", "en-us", 165), ("slower", "en-gb", 150), ("turn on the light", "en-us", 165),
+            ("select the cube", "en+m7", 140), ("go to the target", "en+f3", 175)]
+    asked = 0
+    try:
+        for lazy in (True, False):
+            rec.engine.lazy_verify = lazy
+            decided = []
+            for text, voice, speed in said:
+                r = hear(rec, audio.synth(text, voice, speed).path)
+                decided.append(r.command)
+                asked += lazy and bool(rec.engine.last.verify_transcript)
+                if not lazy:
+                    assert r.confidence == pytest.approx(rec.engine.last.scores["confidence"])
+            if lazy:
+                lazy_decided = decided
+        assert decided == lazy_decided
+    finally:
+        rec.engine.lazy_verify = True
+    assert asked < len(said)

@@ -41,7 +41,6 @@ The text shown is always Whisper's transcript, so a rejected utterance says what
 """
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -107,11 +106,14 @@ class FusionEngine(Engine):
                  search: PocketsphinxEngine | None = None, matcher: PhoneticMatcher | None = None):
         self.grammar = grammar
         self.search = search or PocketsphinxEngine(grammar)
+        self.search.verify = False      # decoded in decide(), only when it can matter
         self.whisper = transcriber or WhisperTranscriber()
         self.matcher = matcher or PhoneticMatcher(self.search.dict_path)
         self.names: list[str] = []
         self.clips: list[str] = []
         self.last = Evidence()
+        self.threshold = 0.5      # the recognizer's: decides whether the verification search can matter
+        self.lazy_verify = True   # False: always run it (devtools/fusion_fit.py measures every feature)
 
     @property
     def missing_words(self) -> list[str]:
@@ -129,25 +131,27 @@ class FusionEngine(Engine):
 
     def finish(self):
         self.search.voiced_frames = getattr(self, "voiced_frames", 0)
-        said, heard, _margin = self.search.search()
-        audio = np.frombuffer(self.search.audio(), np.int16)
+        said, _heard, _margin = self.search.search()        # the grammar search's
+        pcm = self.search.audio()
         self.search._audio = []
+        audio = np.frombuffer(pcm, np.int16)
         g_command = self.grammar.parse(said, self.names, self.clips) if said else None
         # Whisper after the grammar search, not beside it: on 2 cores a worker thread made the
         # median latency worse (docs/tuning.md, Latency)
         encoded = self.whisper.encode(audio)
         transcript = self.whisper.transcribe(encoded=encoded)
         ev = self.decide(g_command, self.grammar.normalize(said) if g_command else "", transcript, encoded,
-                         re.sub(r"\(\d+\)", "", heard))
+                         lambda: self.search.verify_transcript(pcm))
         self.last = ev
         command = self.grammar.parse(ev.phrase, self.names, self.clips) if ev.phrase else None
         conf = ev.scores.get("confidence", 0.0)
         reason = "" if command is not None else "not a command"
         return transcript.text, command, conf, reason
 
-    def decide(self, g_command, g_phrase: str, transcript, encoded, heard: str = "") -> Evidence:
-        """The two steps of the module docstring (``heard``: the verification search's transcript)."""
-        ev = Evidence(grammar_phrase=g_phrase, transcript=transcript.text, verify_transcript=heard)
+    def decide(self, g_command, g_phrase: str, transcript, encoded, hear=lambda: "") -> Evidence:
+        """The two steps of the module docstring. ``hear()``: the verification search's
+        transcript, asked for only when it can change the decision (``lazy_verify``)."""
+        ev = Evidence(grammar_phrase=g_phrase, transcript=transcript.text)
         w_command = self.grammar.parse(transcript.text, self.names, self.clips)
         if w_command is not None:
             ev.phrase, ev.phone_distance, ev.log_ratio, ev.route = \
@@ -159,13 +163,18 @@ class FusionEngine(Engine):
         dist = dict(ranked)
         candidates = [p for p in dict.fromkeys((g_phrase, ranked[0][0] if ranked else "")) if p]
         ratio = self._log_ratios(encoded, candidates, transcript)
-        verify = dict(self.matcher.ranked(heard, candidates)) if heard.strip() else {}
+        unheard = {p: candidate_features(dist.get(p, 1.0), ratio.get(p, float("-inf")), p == g_phrase,
+                                         1.0, transcript.avg_logprob) for p in candidates}
+        asked = not self.lazy_verify or self._verify_matters(unheard)
+        if asked:
+            ev.verify_transcript = hear()
+        verify = dict(self.matcher.ranked(ev.verify_transcript, candidates)) if ev.verify_transcript.strip() else {}
         best = (0.0, "", "")
         for p in candidates:
-            feats = candidate_features(dist.get(p, 1.0), ratio.get(p, float("-inf")), p == g_phrase,
-                                       verify.get(p, 1.0), transcript.avg_logprob)
-            ev.candidates[p] = feats
-            conf = probability(feats)
+            ev.candidates[p] = {**unheard[p], "verify_distance": verify.get(p, 1.0)}
+            # not asked: the decision is the same whatever it would hear; the confidence is
+            # the least it could be
+            conf = probability(ev.candidates[p]) if asked else min(self._verify_range(unheard[p]))
             if conf > best[0]:
                 best = (conf, p, "agree" if p == g_phrase else "rescue")
         conf, phrase, route = best
@@ -174,6 +183,20 @@ class FusionEngine(Engine):
             ev.phrase, ev.phone_distance, ev.route = phrase, dist.get(phrase, 1.0), route
             ev.log_ratio = ratio.get(phrase, float("-inf"))
         return ev
+
+    @staticmethod
+    def _verify_range(features: dict) -> tuple[float, float]:
+        """A candidate's probability with the verification search agreeing fully and not at all."""
+        return probability({**features, "verify_distance": 0.0}), probability({**features, "verify_distance": 1.0})
+
+    def _verify_matters(self, unheard: dict) -> bool:
+        """Whether the verification search could change the decision: False when, whatever it
+        hears, no candidate reaches the threshold, or the same one alone always does."""
+        ranges = {p: self._verify_range(f) for p, f in unheard.items()}
+        can_pass = [p for p, r in ranges.items() if max(r) >= self.threshold]
+        if not can_pass:
+            return False
+        return not (len(can_pass) == 1 and min(ranges[can_pass[0]]) >= self.threshold)
 
     def _log_ratios(self, encoded, phrases: list[str], transcript) -> dict[str, float]:
         """Per-word log P(phrase | audio) - log P(transcript | audio) under Whisper."""

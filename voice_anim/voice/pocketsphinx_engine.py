@@ -129,6 +129,9 @@ class PocketsphinxEngine(Engine):
         self.grammar_dec = None
         self.verify_dec = None
         self.verify2_dec = None
+        #: decode the verification search beside the grammar search (the rule set below needs
+        #: it); False: only on request, through verify_transcript (the fusion engine)
+        self.verify = True
         self.tempo_dec = None
         self._audio: list[bytes] = []
         self._second: list[str] | None = None
@@ -216,12 +219,14 @@ class PocketsphinxEngine(Engine):
     # or at its end. Files and streams decode the same audio.
     def begin(self) -> None:
         self.grammar_dec.start_utt()
-        self.verify_dec.start_utt()
+        if self.verify:
+            self.verify_dec.start_utt()
         self._audio: list[bytes] = []
 
     def feed(self, pcm: bytes, full: bool = False) -> None:
         self.grammar_dec.process_raw(pcm, False, full)
-        self.verify_dec.process_raw(pcm, False, full)
+        if self.verify:
+            self.verify_dec.process_raw(pcm, False, full)
         self._audio.append(pcm)    # for the second verification search, run only when needed
 
     def _second_opinions(self) -> tuple[str, str, bool]:
@@ -257,10 +262,11 @@ class PocketsphinxEngine(Engine):
         margin: grammar minus verification path score per frame). :mod:`.fusion` uses only
         this; :meth:`finish` adds the rule set of the no-download engine."""
         self.grammar_dec.end_utt()
-        self.verify_dec.end_utt()
+        if self.verify:
+            self.verify_dec.end_utt()
         self._second = None
         self._tempo = None
-        h1, h2 = self.grammar_dec.hyp(), self.verify_dec.hyp()
+        h1, h2 = self.grammar_dec.hyp(), self.verify_dec.hyp() if self.verify else None
         self.word_frames = sum(sg.end_frame - sg.start_frame + 1 for sg in self.grammar_dec.seg()
                                if re.sub(r"\(\d+\)$", "", sg.word) in self.command_words) if h1 else 0
         said = h1.hypstr if h1 else ""
@@ -268,6 +274,11 @@ class PocketsphinxEngine(Engine):
         margin = self._margin(h1, h2, self.grammar_dec.n_frames())
         self.last = {"said": said, "heard": heard, "margin": margin}   # for diagnostics
         return said, heard, margin
+
+    def verify_transcript(self, pcm: bytes) -> str:
+        """The verification search's transcript of a whole utterance, decoded now."""
+        h = self._decode_whole(self.verify_dec, pcm)
+        return re.sub(r"\(\d+\)", "", h.hypstr) if h else ""
 
     def audio(self) -> bytes:
         """The current utterance's int16 audio, as decoded (dithered, tail pad included)."""

@@ -53,9 +53,9 @@ from .whisper_engine import WhisperTranscriber
 
 #: logistic weights of a candidate's evidence, and the bias; fitted on the tuning split by
 #: devtools/fusion_fit.py. See docs/tuning.md, Fusion weights.
-WEIGHTS = {"distance": -5.051, "log_ratio": 0.449, "grammar": 1.385, "verify_distance": -3.548,
-           "transcript": -1.021}
-BIAS = 2.604
+WEIGHTS = {"distance": -5.445, "log_ratio": 0.493, "grammar": 0.989, "verify_distance": -3.754,
+           "transcript": -1.002}
+BIAS = 3.474
 #: the likelihood ratio is clipped here (per word, nats): beyond it one more nat says nothing
 #: new, and Whisper hearing nothing counts as the floor
 LR_FLOOR = -15.0

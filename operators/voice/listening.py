@@ -565,13 +565,15 @@ class DependencyCheck:
         """The problems for these preferences (engine not installed, no vosk model, no input
         device), probed now and cached."""
         problems = []
-        engine, lang = prefs.engine, prefs.language
-        self.engine_label = self._engine_label(prefs)
+        lang = prefs.language
+        add_engine_dir(engine_site(whisper_dir()))
+        self.whisper = speech.whisper_available()
+        engine = prefs.engine if prefs.engine != 'AUTO' else \
+            speech.default_engine(lang.lower(), prefs.model_dir or None).upper()   # what Automatic resolves to
+        self.engine_label = self._engine_label(prefs.engine, engine, lang.lower())
         if engine == 'WHISPER' and not self.whisper:
             problems.append("The Whisper engine is not installed: press Download Whisper Engine "
                             "in the add-on preferences, or pick PocketSphinx")
-        if engine == 'AUTO':      # what Automatic resolves to
-            engine = speech.default_engine(lang.lower(), prefs.model_dir or None).upper()
         if engine in ('POCKETSPHINX', 'WHISPER') and not _importable("pocketsphinx"):
             problems.append(f"{self.why_missing('pocketsphinx')}: pick the Vosk engine, or type "
                             "commands")
@@ -589,18 +591,15 @@ class DependencyCheck:
         self.problems = problems
         return problems
 
-    def _engine_label(self, prefs) -> str:
-        """Which engine Start Listening runs with these preferences, as the panel says it."""
-        add_engine_dir(engine_site(whisper_dir()))
-        self.whisper = speech.whisper_available()
-        if prefs.engine != 'AUTO':
-            return ENGINE_LABELS.get(prefs.engine.lower(), prefs.engine.title())
-        lang = prefs.language.lower()
-        model_dir = prefs.model_dir or None
-        engine = speech.default_engine(lang, model_dir)
-        if engine == "pocketsphinx" and lang == "en":
+    @staticmethod
+    def _engine_label(chosen: str, engine: str, lang: str) -> str:
+        """How the panel names the engine Start Listening runs (``engine``: ``chosen`` with
+        Automatic resolved)."""
+        if chosen != 'AUTO':
+            return ENGINE_LABELS.get(chosen.lower(), chosen.title())
+        if engine == 'POCKETSPHINX' and lang == "en":
             return "PocketSphinx (no download)"
-        return ENGINE_LABELS.get(engine, engine)
+        return ENGINE_LABELS.get(engine.lower(), engine.lower())
 
     @staticmethod
     def why_missing(module: str) -> str:

@@ -122,7 +122,7 @@ def test_the_verification_search_runs_only_when_it_can_change_the_decision(rec):
                 decided.append(r.command)
                 asked += lazy and bool(rec.engine.last.verify_transcript)
                 if not lazy:
-                    assert r.confidence == pytest.approx(rec.engine.last.scores["confidence"])
+                    assert r.confidence == pytest.approx(rec.engine.last.confidence)
             if lazy:
                 lazy_decided = decided
         assert decided == lazy_decided

@@ -71,11 +71,10 @@ class Evidence:
     transcript: str = ""              # Whisper's transcript
     verify_transcript: str = ""       # the verification search's
     phrase: str = ""                  # the phrase decided on ("" = none)
-    phone_distance: float = 1.0       # between the transcript and ``phrase``
-    log_ratio: float = float("-inf")  # per word, ``phrase`` vs the transcript, under Whisper
     route: str = ""                   # "transcript" / "agree" / "rescue" / ""
-    scores: dict = field(default_factory=dict)
+    confidence: float = 0.0           # ``phrase``'s
     candidates: dict = field(default_factory=dict)   # phrase -> candidate_features
+    probabilities: dict = field(default_factory=dict)   # phrase -> its confidence
 
 
 def candidate_features(distance: float, log_ratio: float, from_grammar: bool,
@@ -112,7 +111,6 @@ class FusionEngine(Engine):
         self.names: list[str] = []
         self.clips: list[str] = []
         self.last = Evidence()
-        self.threshold = 0.5      # the recognizer's: decides whether the verification search can matter
         self.lazy_verify = True   # False: always run it (devtools/fusion_fit.py measures every feature)
 
     @property
@@ -135,28 +133,24 @@ class FusionEngine(Engine):
         pcm = self.search.audio()
         self.search._audio = []
         audio = np.frombuffer(pcm, np.int16)
-        g_command = self.grammar.parse(said, self.names, self.clips) if said else None
+        g_phrase = self.grammar.normalize(said) if said and self.grammar.parse(said, self.names, self.clips) else ""
         # Whisper after the grammar search, not beside it: on 2 cores a worker thread made the
         # median latency worse (docs/tuning.md, Latency)
         encoded = self.whisper.encode(audio)
         transcript = self.whisper.transcribe(encoded=encoded)
-        ev = self.decide(g_command, self.grammar.normalize(said) if g_command else "", transcript, encoded,
-                         lambda: self.search.verify_transcript(pcm))
+        ev = self.decide(g_phrase, transcript, encoded, lambda: self.search.verify_transcript(pcm))
         self.last = ev
         command = self.grammar.parse(ev.phrase, self.names, self.clips) if ev.phrase else None
-        conf = ev.scores.get("confidence", 0.0)
         reason = "" if command is not None else "not a command"
-        return transcript.text, command, conf, reason
+        return transcript.text, command, ev.confidence, reason
 
-    def decide(self, g_command, g_phrase: str, transcript, encoded, hear=lambda: "") -> Evidence:
+    def decide(self, g_phrase: str, transcript, encoded, hear=lambda: "") -> Evidence:
         """The two steps of the module docstring. ``hear()``: the verification search's
         transcript, asked for only when it can change the decision (``lazy_verify``)."""
         ev = Evidence(grammar_phrase=g_phrase, transcript=transcript.text)
         w_command = self.grammar.parse(transcript.text, self.names, self.clips)
         if w_command is not None:
-            ev.phrase, ev.phone_distance, ev.log_ratio, ev.route = \
-                self.grammar.normalize(transcript.text), 0.0, 0.0, "transcript"
-            ev.scores = {"confidence": 1.0}
+            ev.phrase, ev.route, ev.confidence = self.grammar.normalize(transcript.text), "transcript", 1.0
             return ev
         phrases = self.grammar.phrases(self.names, self.clips)
         ranked = self.matcher.ranked(transcript.text, phrases) if transcript.text else []
@@ -169,19 +163,15 @@ class FusionEngine(Engine):
         if asked:
             ev.verify_transcript = hear()
         verify = dict(self.matcher.ranked(ev.verify_transcript, candidates)) if ev.verify_transcript.strip() else {}
-        best = (0.0, "", "")
         for p in candidates:
             ev.candidates[p] = {**unheard[p], "verify_distance": verify.get(p, 1.0)}
             # not asked: the decision is the same whatever it would hear; the confidence is
             # the least it could be
-            conf = probability(ev.candidates[p]) if asked else min(self._verify_range(unheard[p]))
-            if conf > best[0]:
-                best = (conf, p, "agree" if p == g_phrase else "rescue")
-        conf, phrase, route = best
-        ev.scores = {"confidence": conf, **{f"p {p}": round(probability(f), 3) for p, f in ev.candidates.items()}}
-        if phrase:
-            ev.phrase, ev.phone_distance, ev.route = phrase, dist.get(phrase, 1.0), route
-            ev.log_ratio = ratio.get(phrase, float("-inf"))
+            ev.probabilities[p] = probability(ev.candidates[p]) if asked else min(self._verify_range(unheard[p]))
+        if candidates:
+            ev.phrase = max(candidates, key=ev.probabilities.get)    # the first on a tie
+            ev.confidence = ev.probabilities[ev.phrase]
+            ev.route = "agree" if ev.phrase == g_phrase else "rescue"
         return ev
 
     @staticmethod

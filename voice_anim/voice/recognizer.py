@@ -62,12 +62,13 @@ class Recognizer(Protocol):
 class Engine:
     """One decoding backend. Subclasses implement the four hooks; the recognizer segments.
 
-    The recognizer sets ``names``, ``clips`` (runtime slots) and ``voiced_frames`` (of the
-    current utterance) on the engine before calling the hooks.
+    The recognizer sets ``names``, ``clips`` (runtime slots), ``voiced_frames`` (of the
+    current utterance) and ``threshold`` (its own) on the engine before calling the hooks.
     """
 
     engine = ""
     batch = False          # True: decode the whole utterance at once (at a pause or its end)
+    threshold = 0.5        # the recognizer's confidence threshold
 
     def begin(self) -> None:
         """Start an utterance."""
@@ -200,6 +201,7 @@ class SegmentedRecognizer:
         ("select ...") instead of the word said ("slower"). The pad is the same every time.
         """
         self.engine.voiced_frames = self.segmenter.voiced_frames
+        self.engine.threshold = self.threshold
         pad = dither(np.zeros(int(TAIL_PAD * SAMPLE_RATE), np.int16), np.random.default_rng(99))
         audio = np.concatenate(self._buffer + [pad])
         self.engine.begin()
@@ -221,6 +223,7 @@ class SegmentedRecognizer:
         end = end_frame * FRAME / SAMPLE_RATE
         voiced = seg.voiced_frames / 100.0
         self.engine.voiced_frames = seg.voiced_frames
+        self.engine.threshold = self.threshold
         if self.engine.batch:
             spec, self._spec = self._spec, None
             if spec is not None and use_spec and seg.ended_quiet and \

@@ -201,7 +201,6 @@ def make_recognizer(engine: str | None = None, lang: str = "en", model_dir: str 
     else:
         raise SpeechError(f"unknown speech engine {engine!r}; choose one of {', '.join(ENGINES)}")
     rec = SegmentedRecognizer(eng, grammar, default_threshold if threshold is None else threshold)
-    eng.threshold = rec.threshold
     if names or clips:
         rec.set_names(list(names), list(clips))
     return rec

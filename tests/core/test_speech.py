@@ -183,6 +183,30 @@ def test_listener_continuous_from_wav(en_rec):
     assert len(cmds) <= 3
 
 
+def test_listener_warms_the_recognizer_up_after_the_source_starts(en_rec, monkeypatch):
+    """Warm-up costs come before the first read, while the source already records (what is
+    said meanwhile waits in its queue)."""
+    events = []
+
+    class Source(speech.WavFileSource):
+        def start(self):
+            events.append("start")
+            super().start()
+
+        def read(self, timeout=0.1):
+            events.append("read")
+            return super().read(timeout)
+
+    monkeypatch.setattr(en_rec, "warm_up", lambda: events.append("warm_up"))
+    u = audio.synth("walk", "en-us", 160, pad=(0.3, 0.3))
+    listener = speech.Listener(en_rec, Source(u.path))
+    listener.start()
+    listener.join(timeout=20)
+    assert events[:3] == ["start", "warm_up", "read"]
+    assert events.count("warm_up") == 1
+    assert {"action": "walk"} in [r.command for r in _drain(listener)]
+
+
 def test_listener_push_to_talk(en_rec):
     u = audio.synth("stop", "en-us", 160, pad=(0.3, 2.0))
     src = speech.WavFileSource(u.path, realtime=True, chunk_ms=20)
@@ -479,6 +503,17 @@ def test_microphone_zero_input_warning(monkeypatch):
     mic._callback((np.ones(1600, np.int16) * 1000).tobytes(), 1600, None, None)
     mic.read(timeout=0.01)
     assert mic.warning == "" and mic.level > 0.0
+
+
+def test_microphone_blocks_are_20_ms():
+    """The end of an utterance reaches the segmenter at most one block late: 20 ms blocks,
+    as the WAV source paces them, and a queue of 20 s for a busy listener."""
+    try:
+        mic = speech.MicrophoneSource()
+    except DependencyMissing:
+        pytest.skip("PortAudio missing")
+    assert mic.blocksize == 320
+    assert mic.queue.maxsize == 1000
 
 
 def test_segmenter_finds_utterances():

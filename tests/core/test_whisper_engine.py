@@ -116,3 +116,22 @@ def test_real_stop_clips_are_heard_as_stop(whisper):
     grammar = load_grammar("en")
     heard = [whisper.transcribe(read_wav(p)).text for p in clips]
     assert all(grammar.parse(h) == {"action": "stop"} for h in heard), heard
+
+
+def test_warm_up_runs_every_stage_once_per_loaded_model(whisper, monkeypatch):
+    """The listener warms the engine up before its first read; a second transcriber of the
+    same (shared) model finds it warm and decodes nothing."""
+    calls = []
+    for name in ("encode", "transcribe", "phrase_logprobs"):
+        real = getattr(whisper, name)
+        monkeypatch.setattr(whisper, name, lambda *a, _n=name, _f=real, **k: (calls.append(_n), _f(*a, **k))[1])
+    monkeypatch.setattr(we, "_WARM", set())
+    whisper.warm_up()
+    n = we.WhisperTranscriber.WARM_UP_CALLS
+    assert calls.count("encode") == calls.count("transcribe") == calls.count("phrase_logprobs") == n
+    calls.clear()
+    whisper.warm_up()
+    other = we.WhisperTranscriber()
+    assert other.model is whisper.model
+    other.warm_up()
+    assert calls == []

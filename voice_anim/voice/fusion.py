@@ -121,6 +121,9 @@ class FusionEngine(Engine):
         self.search.names, self.search.clips = self.names, self.clips
         self.search.rebuild()
 
+    def warm_up(self) -> None:
+        self.whisper.warm_up()
+
     def begin(self) -> None:
         self.search.begin()
 

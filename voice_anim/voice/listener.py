@@ -89,6 +89,8 @@ class Listener:
 
     def _run(self) -> None:
         try:
+            # the source is running: what is said meanwhile waits in its queue
+            self.recognizer.warm_up()
             was_talking = False
             while not self._stop.is_set():
                 if self._names is not None:

@@ -55,6 +55,9 @@ class Recognizer(Protocol):
     def reset(self) -> None:
         """Drop the current utterance and any pending results."""
 
+    def warm_up(self) -> None:
+        """Pay the engine's first-decode costs before the first utterance."""
+
     def set_names(self, names: list[str], clips: Iterable[str] = ()) -> None:
         """Scene object names and clip keywords that join the grammar's runtime slots."""
 
@@ -82,6 +85,10 @@ class Engine:
 
     def rebuild(self) -> None:
         """Rebuild the searches after ``names`` / ``clips`` changed (between utterances)."""
+
+    def warm_up(self) -> None:
+        """Pay the engine's one-time first-decode costs now, before any speech (a listener
+        calls this before its first read)."""
 
 
 class SegmentedRecognizer:
@@ -115,6 +122,10 @@ class SegmentedRecognizer:
     def in_speech(self) -> bool:
         """Whether the segmenter is inside an utterance."""
         return self.segmenter.in_speech
+
+    def warm_up(self) -> None:
+        """Pay the engine's first-decode costs now (see :meth:`Engine.warm_up`)."""
+        self.engine.warm_up()
 
     def set_names(self, names: Iterable[str], clips: Iterable[str] = ()) -> None:
         """Scene object names and library clip keywords join the grammar (between utterances)."""

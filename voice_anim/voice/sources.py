@@ -229,13 +229,18 @@ class MicrophoneSource:
                     "(macOS: System Settings > Privacy & Security > Microphone) or pick another "
                     "input device")
 
-    def __init__(self, device: int | str | None = None, samplerate: int = SAMPLE_RATE,
-                 blocksize: int = 1600):
+    #: ms of audio per PortAudio block: the end of an utterance is seen at most this late
+    #: (the WAV source's pacing is the same, so the latency benchmark measures what a
+    #: microphone user gets)
+    BLOCK_MS = 20
+    #: s of audio the queue holds while the listener is busy (warm-up, a long decode)
+    QUEUE_SECONDS = 20
+
+    def __init__(self, device: int | str | None = None):
         self.sd = _sounddevice()
         self.device = int(device) if isinstance(device, str) and device.isdigit() else device
-        self.samplerate = samplerate
-        self.blocksize = blocksize
-        self.queue: queue.Queue[bytes] = queue.Queue(maxsize=200)
+        self.blocksize = SAMPLE_RATE * self.BLOCK_MS // 1000
+        self.queue: queue.Queue[bytes] = queue.Queue(maxsize=self.QUEUE_SECONDS * 1000 // self.BLOCK_MS)
         self.level = 0.0
         self.warning = ""
         self.finished = False
@@ -252,7 +257,8 @@ class MicrophoneSource:
     def start(self) -> None:
         """Start delivering audio (from the beginning of the file / the device)."""
         try:
-            self.stream = self.sd.RawInputStream(samplerate=self.samplerate, blocksize=self.blocksize,
+            # opened at 16 kHz: the host API converts from the device's rate
+            self.stream = self.sd.RawInputStream(samplerate=SAMPLE_RATE, blocksize=self.blocksize,
                                                  device=self.device, channels=1, dtype="int16",
                                                  callback=self._callback)
             self.stream.start()
@@ -276,9 +282,6 @@ class MicrophoneSource:
             pcm = self.queue.get(timeout=timeout)
         except queue.Empty:
             return None
-        if self.samplerate != SAMPLE_RATE:
-            pcm = np.clip(resample(np.frombuffer(pcm, np.int16), self.samplerate), -32768, 32767
-                          ).astype(np.int16).tobytes()
         self.level = _rms(pcm)
         if any(pcm):
             self._zero_samples = 0

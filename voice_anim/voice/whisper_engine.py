@@ -52,6 +52,7 @@ WINDOW = 1000
 
 _LOCK = threading.Lock()
 _MODELS: dict[tuple, object] = {}
+_WARM: set[int] = set()                      # id() of the loaded models that were warmed up
 
 
 # -- features -----------------------------------------------------------------------------
@@ -278,6 +279,24 @@ class WhisperTranscriber:
         self.tokenizer = Tokenizer(path)
         self.max_length = 32           # tokens: a command is a few words
         self.window = WINDOW           # encoder frames (see frames_for)
+
+    #: calls of each network stage at warm-up: CTranslate2's first encoder calls and its first
+    #: forced decode are several times slower than the rest (docs/tuning.md, Latency)
+    WARM_UP_CALLS = 3
+
+    def warm_up(self) -> None:
+        """Run each stage a few times on a second of noise, so the first command is decoded
+        as fast as the rest. Once per loaded model (the model is shared per process)."""
+        with _LOCK:
+            if id(self.model) in _WARM:
+                return
+            _WARM.add(id(self.model))
+        noise = np.random.default_rng(0).normal(0.0, 300.0, SAMPLE_RATE).astype(np.int16)
+        tokens = self.tokenizer.encode(render("stop"))
+        for _ in range(self.WARM_UP_CALLS):
+            encoded = self.encode(noise)
+            self.transcribe(encoded=encoded)
+            self.phrase_logprobs(encoded, ["stop"], tokens)
 
     def frames_for(self, n_samples: int) -> int:
         """Encoder window for an utterance of ``n_samples``: ``window`` frames, or (window < 0)

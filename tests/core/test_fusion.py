@@ -129,3 +129,31 @@ def test_the_verification_search_runs_only_when_it_can_change_the_decision(rec):
     finally:
         rec.engine.lazy_verify = True
     assert asked < len(said)
+
+
+def test_a_best_path_ending_inside_a_phrase_falls_back_to_the_best_complete_one(rec, monkeypatch):
+    """In noise the grammar search's best path often ends inside a phrase ("go to ..."): its
+    proposal is then the first complete phrase of its N-best list (fillers and pronunciation
+    variants dropped), or none."""
+    search = rec.engine.search
+
+    class Hyp:
+        def __init__(self, text):
+            self.hypstr = text
+
+    class Decoder:
+        def __init__(self, texts):
+            self.texts = texts
+
+        def nbest(self):
+            return iter(t and Hyp(t) for t in self.texts)
+
+    nbest = ["go to", None, "go to the", "<sil> turn left(2) [NOISE]", "walk"]   # None: unbuilt entry
+    monkeypatch.setattr(search, "grammar_dec", Decoder(nbest))
+    assert search.complete_phrase("go to") == "turn left"
+    assert search.complete_phrase("walk") == "walk"              # a complete best path is kept
+    monkeypatch.setattr(search, "grammar_dec", Decoder(["select", "go to the"]))
+    assert search.complete_phrase("select") == ""
+    monkeypatch.setattr(search, "grammar_dec", Decoder([]))
+    search.grammar_dec.nbest = lambda: None                      # no lattice: nothing decoded
+    assert search.complete_phrase("") == ""

@@ -16,7 +16,8 @@ engine measures five things, each a principled score rather than a tuned rule:
 * **Whisper's likelihood ratio against its free decode** *lr* = (log P(c | audio) -
   log P(T | audio)) / words of *c*, both under Whisper (forced decoding): how much less likely
   Whisper finds the command than what it wrote; 0 when *T* is *c*;
-* **the grammar search's vote**: whether *c* is the phrase the grammar search chose (*g*);
+* **the grammar search's vote**: whether *c* is the phrase the grammar search chose (*g*, its
+  best complete phrase: :meth:`PocketsphinxEngine.complete_phrase`);
 * **the verification search's agreement** *v*: the phone distance between *c* and what
   pocketsphinx's free search heard on the same audio (an n-gram of the command words among
   ~500 common English words), 1 when it heard nothing;
@@ -132,7 +133,7 @@ class FusionEngine(Engine):
 
     def finish(self):
         self.search.voiced_frames = getattr(self, "voiced_frames", 0)
-        said, _heard, _margin = self.search.search()        # the grammar search's
+        said = self.search.complete_phrase(self.search.search()[0])   # the grammar search's
         pcm = self.search.audio()
         self.search._audio = []
         audio = np.frombuffer(pcm, np.int16)

@@ -275,6 +275,24 @@ class PocketsphinxEngine(Engine):
         self.last = {"said": said, "heard": heard, "margin": margin}   # for diagnostics
         return said, heard, margin
 
+    #: entries of the grammar search's N-best list looked through by complete_phrase. See
+    #: docs/tuning.md, NBEST_COMPLETE.
+    NBEST_COMPLETE = 100
+
+    def complete_phrase(self, said: str) -> str:
+        """The grammar search's best *complete* phrase: ``said`` (its best path, from
+        :meth:`search`) when that parses as a command, else the first entry of its N-best list
+        that does (in noise the best path often ends inside a phrase: "go to ..."), else ""."""
+        if said and self.grammar.parse(said, self.names, self.clips):
+            return said
+        for h in itertools.islice(self.grammar_dec.nbest() or (), self.NBEST_COMPLETE):
+            if h is None:                # an entry pocketsphinx could not build
+                continue
+            words = [w for w in re.sub(r"\(\d+\)", "", h.hypstr).split() if not w.startswith(("<", "["))]
+            if words and self.grammar.parse(" ".join(words), self.names, self.clips):
+                return " ".join(words)
+        return ""
+
     def verify_transcript(self, pcm: bytes) -> str:
         """The verification search's transcript of a whole utterance, decoded now."""
         h = self._decode_whole(self.verify_dec, pcm)

@@ -157,3 +157,19 @@ def test_a_best_path_ending_inside_a_phrase_falls_back_to_the_best_complete_one(
     monkeypatch.setattr(search, "grammar_dec", Decoder([]))
     search.grammar_dec.nbest = lambda: None                      # no lattice: nothing decoded
     assert search.complete_phrase("") == ""
+
+
+def test_the_grammar_search_is_decoded_only_when_the_transcript_is_no_command(rec, monkeypatch):
+    """Whisper runs first: a transcript that parses as a command needs no grammar search (one
+    decode less of latency); otherwise the grammar search proposes."""
+    if not audio.have_espeak():
+        pytest.skip("espeak-ng is not installed")
+    calls = []
+    real = rec.engine._grammar_phrase
+    monkeypatch.setattr(rec.engine, "_grammar_phrase", lambda pcm: calls.append(len(pcm)) or real(pcm))
+    r = hear(rec, audio.synth("go to the target", "en-gb", 150).path)
+    assert r.command == {"action": "go_to", "target": "target"}
+    assert rec.engine.last.route == "transcript" and calls == []
+    r = hear(rec, audio.synth("undo", "en-us", 165).path)          # Whisper writes other words
+    assert r.command == {"action": "undo"} and len(calls) == 1 and calls[0] > 0
+    assert rec.engine.last.grammar_phrase == "undo"

@@ -1,6 +1,6 @@
 """Fusion: a grammar search proposes, Whisper confirms, vetoes or rescues (bpy-free).
 
-Two recognizers with opposite strengths hear every utterance:
+Two recognizers with opposite strengths hear each utterance:
 
 * the **grammar search** (pocketsphinx, restricted to the command phrases) always lands on some
   command, including for speech that is none ("turn on the light" -> turn right), but it is
@@ -28,7 +28,8 @@ They are combined by one logistic model, P(c is what was said) = sigmoid(w . fea
 whose few weights (``WEIGHTS``) were fitted on the tuning split of the evaluation corpus by
 ``devtools/fusion_fit.py`` (docs/tuning.md, "Fusion weights"). The decision:
 
-1. *T* parses strictly as a command (the grammar's own parser): that command, confidence 1.
+1. *T* parses strictly as a command (the grammar's own parser): that command, confidence 1
+   (Whisper runs first, so the grammar search is then not decoded at all).
 2. otherwise the candidates are *g* and the phrase nearest in phones to *T* (a "rescue": a
    command the grammar search did not propose); the more probable one is the answer, with
    that probability as its confidence.
@@ -68,7 +69,7 @@ TRANSCRIPT_FLOOR = -5.0
 class Evidence:
     """What each engine said about one utterance (kept on the engine as ``last``)."""
 
-    grammar_phrase: str = ""          # the grammar search's phrase ("" when it parses as nothing)
+    grammar_phrase: str = ""          # the grammar search's phrase ("": none, or not needed)
     transcript: str = ""              # Whisper's transcript
     verify_transcript: str = ""       # the verification search's
     phrase: str = ""                  # the phrase decided on ("" = none)
@@ -126,27 +127,33 @@ class FusionEngine(Engine):
         self.whisper.warm_up()
 
     def begin(self) -> None:
-        self.search.begin()
+        self._pcm: list[bytes] = []
 
     def feed(self, pcm: bytes, full: bool = False) -> None:
-        self.search.feed(pcm, full)
+        self._pcm.append(pcm)          # decoded as a whole in finish()
 
     def finish(self):
-        self.search.voiced_frames = getattr(self, "voiced_frames", 0)
-        said = self.search.complete_phrase(self.search.search()[0])   # the grammar search's
-        pcm = self.search.audio()
-        self.search._audio = []
-        audio = np.frombuffer(pcm, np.int16)
-        g_phrase = self.grammar.normalize(said) if said and self.grammar.parse(said, self.names, self.clips) else ""
-        # Whisper after the grammar search, not beside it: on 2 cores a worker thread made the
-        # median latency worse (docs/tuning.md, Latency)
-        encoded = self.whisper.encode(audio)
+        pcm, self._pcm = b"".join(getattr(self, "_pcm", [])), []
+        # Whisper first: when its transcript parses as a command the grammar search is not
+        # needed (most clean commands), and one search less is latency (docs/tuning.md, Latency)
+        encoded = self.whisper.encode(np.frombuffer(pcm, np.int16))
         transcript = self.whisper.transcribe(encoded=encoded)
+        parsed = self.grammar.parse(transcript.text, self.names, self.clips) is not None
+        g_phrase = "" if parsed else self._grammar_phrase(pcm)
         ev = self.decide(g_phrase, transcript, encoded, lambda: self.search.verify_transcript(pcm))
         self.last = ev
         command = self.grammar.parse(ev.phrase, self.names, self.clips) if ev.phrase else None
         reason = "" if command is not None else "not a command"
         return transcript.text, command, ev.confidence, reason
+
+    def _grammar_phrase(self, pcm: bytes) -> str:
+        """The grammar search's complete phrase for the utterance ("" when none parses)."""
+        self.search.voiced_frames = getattr(self, "voiced_frames", 0)
+        self.search.begin()
+        self.search.feed(pcm, full=True)
+        said = self.search.complete_phrase(self.search.search()[0])
+        self.search._audio = []
+        return self.grammar.normalize(said) if said else ""
 
     def decide(self, g_phrase: str, transcript, encoded, hear=lambda: "") -> Evidence:
         """The two steps of the module docstring. ``hear()``: the verification search's

@@ -113,6 +113,7 @@ class FusionEngine(Engine):
         self.names: list[str] = []
         self.clips: list[str] = []
         self.last = Evidence()
+        self._pcm: list[bytes] = []    # the utterance, decoded as a whole in finish()
         self.lazy_verify = True   # False: always run it (devtools/fusion_fit.py measures every feature)
 
     @property
@@ -127,20 +128,19 @@ class FusionEngine(Engine):
         self.whisper.warm_up()
 
     def begin(self) -> None:
-        self._pcm: list[bytes] = []
+        self._pcm = []
 
     def feed(self, pcm: bytes, full: bool = False) -> None:
-        self._pcm.append(pcm)          # decoded as a whole in finish()
+        self._pcm.append(pcm)
 
     def finish(self):
-        pcm, self._pcm = b"".join(getattr(self, "_pcm", [])), []
+        pcm, self._pcm = b"".join(self._pcm), []
         # Whisper first: when its transcript parses as a command the grammar search is not
         # needed (most clean commands), and one search less is latency (docs/tuning.md, Latency)
         encoded = self.whisper.encode(np.frombuffer(pcm, np.int16))
         transcript = self.whisper.transcribe(encoded=encoded)
-        parsed = self.grammar.parse(transcript.text, self.names, self.clips) is not None
-        g_phrase = "" if parsed else self._grammar_phrase(pcm)
-        ev = self.decide(g_phrase, transcript, encoded, lambda: self.search.verify_transcript(pcm))
+        ev = self.decide(transcript, encoded, lambda: self._grammar_phrase(pcm),
+                         lambda: self.search.verify_transcript(pcm))
         self.last = ev
         command = self.grammar.parse(ev.phrase, self.names, self.clips) if ev.phrase else None
         reason = "" if command is not None else "not a command"
@@ -155,14 +155,15 @@ class FusionEngine(Engine):
         self.search._audio = []
         return self.grammar.normalize(said) if said else ""
 
-    def decide(self, g_phrase: str, transcript, encoded, hear=lambda: "") -> Evidence:
-        """The two steps of the module docstring. ``hear()``: the verification search's
+    def decide(self, transcript, encoded, propose=lambda: "", hear=lambda: "") -> Evidence:
+        """The two steps of the module docstring. ``propose()``: the grammar search's phrase,
+        asked for only when the transcript is no command; ``hear()``: the verification search's
         transcript, asked for only when it can change the decision (``lazy_verify``)."""
-        ev = Evidence(grammar_phrase=g_phrase, transcript=transcript.text)
-        w_command = self.grammar.parse(transcript.text, self.names, self.clips)
-        if w_command is not None:
+        ev = Evidence(transcript=transcript.text)
+        if self.grammar.parse(transcript.text, self.names, self.clips) is not None:
             ev.phrase, ev.route, ev.confidence = self.grammar.normalize(transcript.text), "transcript", 1.0
             return ev
+        g_phrase = ev.grammar_phrase = propose()
         phrases = self.grammar.phrases(self.names, self.clips)
         ranked = self.matcher.ranked(transcript.text, phrases) if transcript.text else []
         dist = dict(ranked)

@@ -288,9 +288,9 @@ class PocketsphinxEngine(Engine):
         for h in itertools.islice(self.grammar_dec.nbest() or (), self.NBEST_COMPLETE):
             if h is None:                # an entry pocketsphinx could not build
                 continue
-            words = [w for w in re.sub(r"\(\d+\)", "", h.hypstr).split() if not w.startswith(("<", "["))]
-            if words and self.grammar.parse(" ".join(words), self.names, self.clips):
-                return " ".join(words)
+            phrase = " ".join(w for w in re.sub(r"\(\d+\)", "", h.hypstr).split() if not w.startswith(("<", "[")))
+            if phrase and self.grammar.parse(phrase, self.names, self.clips):
+                return phrase
         return ""
 
     def verify_transcript(self, pcm: bytes) -> str:

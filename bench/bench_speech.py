@@ -2,7 +2,7 @@
 
     ./run python bench/bench_speech.py [--split report|tuning|all] [--lang en|ko|both]
                                        [--sources flite,festival,...] [--only LABEL,...]
-                                       [--no-latency] [--quick] [--record]
+                                       [--no-latency] [--quick] [--record] [--attention WORD]
 
 The material is ``devtools/speech_corpus.py``: the grammar's phrases said by espeak-ng, flite
 and festival voices (clean, 15 dB and 5 dB SNR of pink or babble noise), near-miss sentences
@@ -23,6 +23,11 @@ are those of ``RECOGNIZERS``: every configuration ``speech.make_recognizer`` off
 each engine its naive baseline, the engine restricted to the phrase list and nothing else
 (pocketsphinx JSGF over the phrases, vosk with the phrase list), on the same audio in the same
 run. Adding a recognizer is one line there.
+
+``--attention WORD`` adds, beside each recognizer, the same one requiring WORD before a command
+(continuous mode's attention word): it hears every synthesized command said after the word
+("blender, walk": ``speech_corpus.addressed``) and the negatives as they are, so the columns
+show what the word does to accuracy and false accepts in the same run.
 
 Latency: a few commands are joined with 1.2 s pauses and played in real time through
 WavFileSource -> Listener; latency = time the Recognition is queued - time the speech ended
@@ -87,24 +92,26 @@ class NaiveVosk:
 # -- the recognizers measured: one line each -----------------------------------------------------
 def ours(engine, **kwargs):
     """A ``speech.make_recognizer`` configuration."""
-    return lambda lang, grammar: speech.make_recognizer(engine, lang, **kwargs)
+    return lambda lang, grammar, attention: speech.make_recognizer(engine, lang, attention=attention, **kwargs)
 
 
-def naive_ps(lang, grammar):
+def naive_ps(lang, grammar, attention):
     if lang == "en":
         return NaivePocketsphinx(grammar)
-    ps_ours = speech.make_recognizer("pocketsphinx", lang)      # its G2P dictionary of the Korean words
+    # its G2P dictionary of the Korean words
+    ps_ours = speech.make_recognizer("pocketsphinx", lang, attention=attention)
     return NaivePocketsphinx(grammar, ps_ours.engine.workdir / "words.dict", keep=ps_ours)
 
 
-def naive_vosk(lang, grammar):
+def naive_vosk(lang, grammar, attention):
     model = speech.default_vosk_model(lang)
     if model is None:
         raise RuntimeError(f"no vosk model for {lang}")
     return NaiveVosk(grammar, model)
 
 
-#: (label, language, factory(lang, grammar) -> SegmentedRecognizer or callable(samples) -> (command, text))
+#: (label, language, factory(lang, grammar, attention word) -> SegmentedRecognizer or
+#: callable(samples) -> (command, text)); ``grammar`` already requires the attention word
 RECOGNIZERS = [
     ("whisper fusion", "en", ours("whisper")),
     ("pocketsphinx", "en", ours("pocketsphinx")),
@@ -116,17 +123,21 @@ RECOGNIZERS = [
 ]
 
 
-def build_recognizers(lang, grammar, only=None):
-    """[(label, recognizer)] for ``lang`` (``only``: these labels); one that cannot be built is
-    reported and skipped."""
+def build_recognizers(lang, grammar, only=None, attention=""):
+    """[(label, recognizer, addressed)] for ``lang`` (``only``: these labels); one that cannot be
+    built is reported and skipped. ``attention``: each one also requiring that word before a
+    command, labelled "<label> +<word>" (addressed=True: it hears the commands said after it)."""
     out = []
-    for label, rlang, factory in RECOGNIZERS:
-        if rlang != lang or (only and label not in only):
-            continue
-        try:
-            out.append((label, factory(lang, grammar)))
-        except Exception as exc:            # a missing model or wheel: say so, measure the rest
-            print(f"[bench] {lang} {label}: skipped ({type(exc).__name__}: {exc})", file=sys.stderr)
+    for word in ("", attention) if attention else ("",):
+        g = grammar.with_attention(word)
+        for label, rlang, factory in RECOGNIZERS:
+            if rlang != lang or (only and label not in only):
+                continue
+            name = f"{label} +{word}" if word else label
+            try:
+                out.append((name, factory(lang, g, word), bool(word)))
+            except Exception as exc:        # a missing model or wheel: say so, measure the rest
+                print(f"[bench] {lang} {name}: skipped ({type(exc).__name__}: {exc})", file=sys.stderr)
     return out
 
 
@@ -139,27 +150,33 @@ def decode(rec, samples):
 
 
 # -- evaluation -------------------------------------------------------------------------------
-def evaluate(lang, split, quick, sources=None, only=None, progress=True):
+def evaluate(lang, split, quick, sources=None, only=None, progress=True, attention=""):
     """The corpus items and, per recognizer, a hit per item (the right command for a command
     item, any command at all, a false accept, for the others), the processing time and the
-    errors (missed commands and false accepts with what was heard)."""
+    errors (missed commands and false accepts with what was heard). A recognizer that requires
+    the ``attention`` word hears each synthesized command said after it (the negatives as they
+    are); its hit on a real recorded command is None (not measured)."""
     grammar = load_grammar(lang)
     items = speech_corpus.items(lang, split, sources=sources, quick=quick)
-    recs = build_recognizers(lang, grammar, only)
-    stats = {label: {"hits": [], "proc": 0.0, "errors": []} for label, _ in recs}
+    recs = build_recognizers(lang, grammar, only, attention)
+    stats = {label: {"hits": [], "proc": 0.0, "errors": []} for label, _, _ in recs}
     audio_s, t0 = 0.0, time.perf_counter()
     for i, it in enumerate(items):
-        samples = it.samples
-        audio_s += len(samples) / speech_corpus.RATE
-        for label, rec in recs:
-            t = time.perf_counter()
-            got, heard = decode(rec, samples)
+        addressed = speech_corpus.addressed(it, attention) if attention and it.kind == "command" else it
+        audio_s += len(it.samples) / speech_corpus.RATE
+        for label, rec, needs_word in recs:
+            said = addressed if needs_word else it
             st = stats[label]
+            if said is None:
+                st["hits"].append(None)
+                continue
+            t = time.perf_counter()
+            got, heard = decode(rec, said.samples)
             st["proc"] += time.perf_counter() - t
-            hit = got == it.expected if it.expected is not None else got is not None
+            hit = got == said.expected if said.expected is not None else got is not None
             st["hits"].append(hit)
-            if (it.expected is not None) != hit:         # missed command or false accept
-                st["errors"].append((it, heard, got))
+            if (said.expected is not None) != hit:         # missed command or false accept
+                st["errors"].append((said, heard, got))
         if progress and (i + 1) % 100 == 0:
             print(f"[bench] {lang}: {i + 1}/{len(items)} items, {time.perf_counter() - t0:.0f} s",
                   file=sys.stderr)
@@ -167,6 +184,7 @@ def evaluate(lang, split, quick, sources=None, only=None, progress=True):
 
 
 def _cell(hits):
+    hits = [h for h in hits if h is not None]
     n, good = len(hits), sum(hits)
     return f"{100.0 * good / n:5.1f}% {good:>3}" if n else "-"
 
@@ -185,7 +203,7 @@ def _totals():
 def print_table(lang, split, items, recs, stats, audio_s):
     rows = sorted({it.row for it in items}, key=lambda r: (_row_order(r), r))
     positive = {it.row for it in items if it.expected is not None}
-    labels = [label for label, _ in recs]
+    labels = [label for label, _, _ in recs]
     synth = ("espeak", "flite", "festival")
     n_synth = len({it.speaker for it in items if it.source in synth})
     n_real = len({it.speaker for it in items if it.source not in synth + ("noise",)})
@@ -262,6 +280,9 @@ def main(argv=None):
                     "e.g. flite,festival,speech_commands")
     ap.add_argument("--only", default="", help="comma-separated recognizer labels of RECOGNIZERS (default: all)")
     ap.add_argument("--no-latency", action="store_true", help="skip the real-time streaming latency test")
+    ap.add_argument("--attention", default="", metavar="WORD",
+                    help="also measure each recognizer requiring WORD before a command (continuous "
+                         "mode's attention word): commands said after it, the negatives as they are")
     args = ap.parse_args(argv)
     if not audio.have_espeak():
         print("espeak-ng is not installed: cannot synthesize test speech", file=sys.stderr)
@@ -274,13 +295,14 @@ def main(argv=None):
     for lang in langs:
         t0 = time.perf_counter()
         only = [s for s in args.only.split(",") if s] or None
-        items, recs, stats, audio_s = evaluate(lang, args.split, args.quick, sources, only)
+        items, recs, stats, audio_s = evaluate(lang, args.split, args.quick, sources, only,
+                                               attention=args.attention)
         print_table(lang, args.split, items, recs, stats, audio_s)
         print(f"({time.perf_counter() - t0:.0f} s for {len(items)} utterances x {len(recs)} recognizers)")
         if not args.no_latency:
             grammar = load_grammar(lang)
-            for label, rec in recs:
-                if isinstance(rec, speech.SegmentedRecognizer):
+            for label, rec, needs_word in recs:
+                if isinstance(rec, speech.SegmentedRecognizer) and not needs_word:
                     lat = latency(rec, lang, grammar, args.quick)
                     print(f"streaming latency ({label}, WavFileSource realtime -> Listener): median "
                           f"{lat['median_ms']:.0f} ms, max {lat['max_ms']:.0f} ms, correct {lat['correct']}")

@@ -54,7 +54,7 @@ import shutil
 import subprocess
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Iterable, Iterator
 
@@ -279,6 +279,15 @@ def items(lang: str, split: str = "tuning", sources: Iterable[str] | None = None
                 kept.append(it)
         out = kept
     return out
+
+
+def addressed(it: Item, word: str) -> Item | None:
+    """The same synthesized command said after the attention word ("blender, walk"): same
+    voice, noise and seed, same expected command. None for an item that is not a synthesized
+    command (a real recording cannot be re-said)."""
+    if it.kind != "command" or not it._make or it._make[0] != "synth":
+        return None
+    return replace(it, text=f"{word} {it.text}", _make=it._make[:-1] + (f"{word}, {it._make[-1]}",))
 
 
 def prepare(its: Iterable[Item], progress=None) -> None:

@@ -126,7 +126,9 @@ class VOICEANIM_AP_preferences(AddonPreferences):
     attention_word: StringProperty(
         name="Attention Word", default="",
         description="Continuous mode only: a command must start with this word (\"Blender, "
-                    "walk\"), so talk not meant for Blender triggers nothing. Empty: off")
+                    "walk\"). With the Whisper engine, commands said after it are heard better "
+                    "in noise; with PocketSphinx alone, short sentences can still fire one. "
+                    "Empty: off")
     mode: EnumProperty(name="Mode", description="When to listen", items=MODES,
                        default='CONTINUOUS')
     push_to_talk_key: EnumProperty(name="Push-to-Talk Key", items=_ptt_key_items(), default='F5',

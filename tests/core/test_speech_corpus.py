@@ -79,6 +79,21 @@ def test_texts_and_expected_commands(corpus):
         assert all(it.expected == {"action": "stop"} for it in stops)
 
 
+def test_a_command_said_after_the_attention_word_keeps_its_voice_noise_and_meaning():
+    grammar = load_grammar("en").with_attention("blender")
+    items = sc.items("en", "tuning", sources=["espeak", "speech_commands"])
+    noisy = next(it for it in items if it.kind == "command" and it.snr_db == 15.0)
+    said = sc.addressed(noisy, "blender")
+    assert said.text == f"blender {noisy.text}" and grammar.parse(said.text) == noisy.expected
+    assert (said.voice, said.speaker, said.split, said.snr_db, said.noise, said.seed, said.row) == \
+        (noisy.voice, noisy.speaker, noisy.split, noisy.snr_db, noisy.noise, noisy.seed, noisy.row)
+    assert said._make[:-1] == noisy._make[:-1] and said._make[-1] == f"blender, {noisy._make[-1]}"
+    # a real recording cannot be re-said, and a negative is not a command to address
+    real = next(it for it in items if it.row == "real stop")
+    negative = next(it for it in items if it.kind == "near-miss")
+    assert sc.addressed(real, "blender") is None and sc.addressed(negative, "blender") is None
+
+
 @pytest.mark.parametrize("source", ["espeak", "flite", "festival", "speech_commands",
                                     "pocketsphinx-testdata", "noise"])
 def test_items_are_16k_int16_speech(source):

@@ -532,6 +532,33 @@ def test_segmenter_finds_utterances():
         assert a <= s + 0.05 and e <= b <= e + 0.4
 
 
+def test_segmenter_ends_utterances_under_background_talk():
+    """A room of people talking 15 dB below the speaker never falls back to the noise floor;
+    each command still ends within half a second of its last sound, and the babble alone
+    (before the first command) does not hold an utterance open for seconds."""
+    from devtools import speech_corpus
+    u1 = audio.synth("walk", "en-us", 160, pad=(0.0, 0.0))
+    u2 = audio.synth("turn right", "en-us", 160, pad=(0.0, 0.0))
+    path, spans = audio.concat([u1.path, u2.path], gap=2.0)
+    x = speech.read_wav(path).astype(np.float64)
+    x = np.concatenate([np.zeros(32000), x, np.zeros(16000)])
+    spans = [(s + 2.0, e + 2.0) for s, e in spans]
+    p_speech = np.mean([np.mean(x[int(s * 16000):int(e * 16000)] ** 2) for s, e in spans])
+    x += speech_corpus.noise_signal(len(x), "babble", 3) * np.sqrt(p_speech / 10 ** 1.5)
+    x = np.clip(np.round(x), -32768, 32767).astype(np.int16)
+    seg = speech.Segmenter()
+    events, starts = [], []
+    for i in range(0, len(x), 320):
+        for k, v in seg.process(x[i:i + 320]):
+            if k == "start":
+                starts.append(v / 100)
+            elif k == "end":
+                events.append((starts[-1], v / 100))
+    for s, e in spans:
+        assert any(a <= s + 0.05 and e <= b <= e + 0.5 for a, b in events), (s, e, events)
+    assert all(b - a < 3.0 for a, b in events), events
+
+
 def test_segmenter_pause_event_starts_the_hangover():
     """A ("pause", frame) event comes `pause` quiet frames into the final hangover, after all
     the audio so far; the utterance then ends hangover - pause frames later."""

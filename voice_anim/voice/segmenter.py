@@ -13,6 +13,11 @@ import numpy as np
 SAMPLE_RATE = 16000
 FRAME = 160                      # 10 ms analysis frame
 DITHER_SIGMA = 24.0     # int16 LSB, about -62 dBFS
+#: how fast the noise floor follows a quieter frame (per 10 ms frame). See docs/tuning.md,
+#: FLOOR_DOWN / FLOOR_JUMP_DB.
+FLOOR_DOWN = 0.05
+#: a frame this far (dB) below the floor moves it fast (0.3 per frame), as before FLOOR_DOWN
+FLOOR_JUMP_DB = 10.0
 
 
 class Segmenter:
@@ -21,7 +26,10 @@ class Segmenter:
     A frame is speech when it is ``start_db`` above the noise floor (and above an absolute
     floor, so dithered silence never counts). An utterance starts after ``onset`` speech frames
     and ends after ``hangover`` frames back near the floor; ``preroll`` frames before the onset
-    are included so the first consonant is not clipped.
+    are included so the first consonant is not clipped. The floor follows a quieter frame at
+    ``floor_down`` per frame (a much quieter one at once) and louder background slowly, so it
+    settles inside fluctuating noise (a room of people talking) instead of at its dips, whose
+    peaks would otherwise hold every utterance open.
 
     ``pause`` (< ``hangover``): after that many quiet frames a ("pause", frame) event comes,
     preceded by all the utterance's audio so far. A recognizer can decode the utterance then,
@@ -31,8 +39,10 @@ class Segmenter:
 
     def __init__(self, start_db: float = 12.0, stop_db: float = 7.0, onset: int = 3,
                  hangover: int = 22, preroll: int = 25, max_frames: int = 800,
-                 abs_floor_db: float = 36.0, pause: int | None = 6):
+                 abs_floor_db: float = 36.0, pause: int | None = 6,
+                 floor_down: float = FLOOR_DOWN):
         self.start_db, self.stop_db, self.onset, self.hangover = start_db, stop_db, onset, hangover
+        self.floor_down = floor_down
         self.pause = pause if pause is not None and 0 < pause < hangover else None
         self.preroll, self.max_frames, self.abs_floor_db = preroll, max_frames, abs_floor_db
         self.reset()
@@ -54,7 +64,10 @@ class Segmenter:
         if self.floor_db is None:
             self.floor_db = e_db
         elif e_db < self.floor_db:
-            self.floor_db = 0.7 * self.floor_db + 0.3 * e_db
+            # a dip of fluctuating background moves the floor slowly; a frame far below it
+            # means the floor was wrong (it started on speech) or the room got quieter
+            down = self.floor_down if e_db > self.floor_db - FLOOR_JUMP_DB else 0.3
+            self.floor_db = (1.0 - down) * self.floor_db + down * e_db
         elif not self.in_speech and e_db < self.floor_db + self.start_db:
             self.floor_db = 0.98 * self.floor_db + 0.02 * e_db
 

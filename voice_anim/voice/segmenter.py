@@ -14,10 +14,8 @@ SAMPLE_RATE = 16000
 FRAME = 160                      # 10 ms analysis frame
 DITHER_SIGMA = 24.0     # int16 LSB, about -62 dBFS
 #: how fast the noise floor follows a quieter frame (per 10 ms frame). See docs/tuning.md,
-#: FLOOR_DOWN / FLOOR_JUMP_DB.
+#: FLOOR_DOWN.
 FLOOR_DOWN = 0.05
-#: a frame this far (dB) below the floor moves it fast (0.3 per frame), as before FLOOR_DOWN
-FLOOR_JUMP_DB = 10.0
 
 
 class Segmenter:
@@ -27,7 +25,7 @@ class Segmenter:
     floor, so dithered silence never counts). An utterance starts after ``onset`` speech frames
     and ends after ``hangover`` frames back near the floor; ``preroll`` frames before the onset
     are included so the first consonant is not clipped. The floor follows a quieter frame at
-    ``floor_down`` per frame (a much quieter one at once) and louder background slowly, so it
+    ``floor_down`` per frame and louder background more slowly still, so it
     settles inside fluctuating noise (a room of people talking) instead of at its dips, whose
     peaks would otherwise hold every utterance open.
 
@@ -64,10 +62,9 @@ class Segmenter:
         if self.floor_db is None:
             self.floor_db = e_db
         elif e_db < self.floor_db:
-            # a dip of fluctuating background moves the floor slowly; a frame far below it
-            # means the floor was wrong (it started on speech) or the room got quieter
-            down = self.floor_down if e_db > self.floor_db - FLOOR_JUMP_DB else 0.3
-            self.floor_db = (1.0 - down) * self.floor_db + down * e_db
+            # slowly: a dip of fluctuating background is not its level (still within half a
+            # second when the room gets quieter or the floor started on speech)
+            self.floor_db = (1.0 - self.floor_down) * self.floor_db + self.floor_down * e_db
         elif not self.in_speech and e_db < self.floor_db + self.start_db:
             self.floor_db = 0.98 * self.floor_db + 0.02 * e_db
 

@@ -13,7 +13,7 @@ thread does.
 
 Cells: commands right (a recognition overlapping the command with its command) and false
 commands (any other command: in the gaps, or the wrong one). Beside each recognizer, the same
-one with the segmenter's previous floor and end rule (``PREVIOUS``), in the same run.
+one with the candidate segmenter (``CANDIDATE``), in the same run.
 ``--every N``: every N-th voice (a shorter run).
 """
 from __future__ import annotations
@@ -34,9 +34,9 @@ GAP_S = 2.0
 CHUNK = 320                                  # 20 ms at 16 kHz
 BACKGROUNDS = [("quiet", None, None), ("pink 15 dB", "pink", 15.0),
                ("babble 15 dB", "babble", 15.0), ("babble 25 dB", "babble", 25.0)]
-#: the segmenter as it was before it ended utterances under background talk (FLOOR_JUMP_DB
-#: then changes nothing: every quieter frame moved the floor at 0.3)
-PREVIOUS = {"floor_down": 0.3}
+#: the candidate segmenter: a floor that settles inside background talk (docs/tuning.md,
+#: FLOOR_DOWN; not shipped: it misses a word that starts a clip)
+CANDIDATE = {"floor_down": 0.05}
 
 
 def stream_of(voice, lang: str, grammar, background: tuple) -> tuple[np.ndarray, list]:
@@ -88,13 +88,13 @@ def _cell(right: int, false: int, total: int) -> str:
 
 def recognizers(lang: str, only=None) -> list:
     """[(label, recognizer)]: each streaming recognizer of ``lang``, and beside it the same one
-    with the previous segmenter."""
+    with the candidate segmenter."""
     grammar = load_grammar(lang)
     out = []
     for label, rlang, factory in RECOGNIZERS:
         if rlang != lang or (only and label not in only):
             continue
-        for name, seg in ((label, None), (f"{label}, previous segmenter", PREVIOUS)):
+        for name, seg in ((label, None), (f"{label}, floor {CANDIDATE['floor_down']:g}", CANDIDATE)):
             try:
                 rec = factory(lang, grammar, "")
             except Exception as exc:            # a missing model or wheel: measure the rest

@@ -13,9 +13,10 @@ import numpy as np
 SAMPLE_RATE = 16000
 FRAME = 160                      # 10 ms analysis frame
 DITHER_SIGMA = 24.0     # int16 LSB, about -62 dBFS
-#: how fast the noise floor follows a quieter frame (per 10 ms frame). See docs/tuning.md,
-#: FLOOR_DOWN.
-FLOOR_DOWN = 0.05
+#: how fast the noise floor follows a quieter frame (per 10 ms frame). 0.05 lets continuous
+#: listening hear commands under background talk but misses a word that starts a clip (a
+#: push-to-talk buffer): not yet. See docs/tuning.md, FLOOR_DOWN.
+FLOOR_DOWN = 0.3
 
 
 class Segmenter:
@@ -25,9 +26,7 @@ class Segmenter:
     floor, so dithered silence never counts). An utterance starts after ``onset`` speech frames
     and ends after ``hangover`` frames back near the floor; ``preroll`` frames before the onset
     are included so the first consonant is not clipped. The floor follows a quieter frame at
-    ``floor_down`` per frame and louder background more slowly still, so it
-    settles inside fluctuating noise (a room of people talking) instead of at its dips, whose
-    peaks would otherwise hold every utterance open.
+    ``floor_down`` per frame and louder background slowly.
 
     ``pause`` (< ``hangover``): after that many quiet frames a ("pause", frame) event comes,
     preceded by all the utterance's audio so far. A recognizer can decode the utterance then,
@@ -62,8 +61,6 @@ class Segmenter:
         if self.floor_db is None:
             self.floor_db = e_db
         elif e_db < self.floor_db:
-            # slowly: a dip of fluctuating background is not its level (still within half a
-            # second when the room gets quieter or the floor started on speech)
             self.floor_db = (1.0 - self.floor_down) * self.floor_db + self.floor_down * e_db
         elif not self.in_speech and e_db < self.floor_db + self.start_db:
             self.floor_db = 0.98 * self.floor_db + 0.02 * e_db

@@ -162,16 +162,22 @@ def evaluate(lang, split, quick, sources=None, only=None, progress=True, attenti
     stats = {label: {"hits": [], "proc": 0.0, "errors": []} for label, _, _ in recs}
     audio_s, t0 = 0.0, time.perf_counter()
     for i, it in enumerate(items):
-        addressed = speech_corpus.addressed(it, attention) if attention and it.kind == "command" else it
-        audio_s += len(it.samples) / speech_corpus.RATE
+        # each item's audio is made (mixed) once, for every recognizer
+        plain = (it, it.samples)
+        addressed = plain
+        if attention and it.kind == "command":
+            said = speech_corpus.addressed(it, attention)
+            addressed = (said, said.samples) if said is not None else None
+        audio_s += len(plain[1]) / speech_corpus.RATE
         for label, rec, needs_word in recs:
-            said = addressed if needs_word else it
             st = stats[label]
-            if said is None:
+            heard_as = addressed if needs_word else plain
+            if heard_as is None:
                 st["hits"].append(None)
                 continue
+            said, samples = heard_as
             t = time.perf_counter()
-            got, heard = decode(rec, said.samples)
+            got, heard = decode(rec, samples)
             st["proc"] += time.perf_counter() - t
             hit = got == said.expected if said.expected is not None else got is not None
             st["hits"].append(hit)

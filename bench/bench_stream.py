@@ -13,7 +13,7 @@ thread does.
 
 Cells: commands right (a recognition overlapping the command with its command) and false
 commands (any other command: in the gaps, or the wrong one). Beside each recognizer, the same
-one with the candidate segmenter (``CANDIDATE``), in the same run.
+one with the candidate segmenter (``CANDIDATE_FLOOR_DOWN``), in the same run.
 ``--every N``: every N-th voice (a shorter run).
 """
 from __future__ import annotations
@@ -28,32 +28,32 @@ from bench.bench_speech import RECOGNIZERS
 from devtools import record, speech_corpus
 from voice_anim.voice import speech
 from voice_anim.voice.grammar import load_grammar
-from voice_anim.voice.segmenter import Segmenter
 
 GAP_S = 2.0
 CHUNK = 320                                  # 20 ms at 16 kHz
 BACKGROUNDS = [("quiet", None, None), ("pink 15 dB", "pink", 15.0),
                ("babble 15 dB", "babble", 15.0), ("babble 25 dB", "babble", 25.0)]
-#: the candidate segmenter: a floor that settles inside background talk (docs/tuning.md,
-#: FLOOR_DOWN; not shipped: it misses a word that starts a clip)
-CANDIDATE = {"floor_down": 0.05}
+#: the candidate segmenter's floor rate: a floor that settles inside background talk
+#: (docs/tuning.md, FLOOR_DOWN; not shipped: it misses a word that starts a clip)
+CANDIDATE_FLOOR_DOWN = 0.05
 
 
 def stream_of(voice, lang: str, grammar, background: tuple) -> tuple[np.ndarray, list]:
     """(int16 stream, [(start, end sample, expected command)]) of ``voice`` saying every phrase."""
     _, kind, snr = background
-    parts, spans, pos = [np.zeros(int(GAP_S * speech_corpus.RATE))], [], int(GAP_S * speech_corpus.RATE)
+    gap = int(GAP_S * speech_corpus.RATE)
+    parts, spans, pos = [np.zeros(gap)], [], gap
     for i, text in enumerate(speech_corpus.PHRASES[lang]):
         x, (a, b) = speech_corpus._clean(speech_corpus._make_synth(voice, text, i))
-        parts += [x, np.zeros(int(GAP_S * speech_corpus.RATE))]
+        parts += [x, np.zeros(gap)]
         spans.append((pos + a, pos + b, grammar.parse(text)))
-        pos += len(x) + int(GAP_S * speech_corpus.RATE)
+        pos += len(x) + gap
     s = np.concatenate(parts)
     if kind is not None:
         p_speech = float(np.mean([np.mean(s[a:b] ** 2) for a, b, _ in spans]))
         seed = speech_corpus._seed(voice.label, kind, snr)
         s = s + speech_corpus.noise_signal(len(s), kind, seed) * np.sqrt(p_speech / 10 ** (snr / 10))
-    return np.clip(np.round(s), -32768, 32767).astype(np.int16), spans
+    return speech_corpus._to_int16(s), spans
 
 
 def listen(rec, samples: np.ndarray) -> list:
@@ -94,7 +94,7 @@ def recognizers(lang: str, only=None) -> list:
     for label, rlang, factory in RECOGNIZERS:
         if rlang != lang or (only and label not in only):
             continue
-        for name, seg in ((label, None), (f"{label}, floor {CANDIDATE['floor_down']:g}", CANDIDATE)):
+        for name, floor_down in ((label, None), (f"{label}, floor {CANDIDATE_FLOOR_DOWN:g}", CANDIDATE_FLOOR_DOWN)):
             try:
                 rec = factory(lang, grammar, "")
             except Exception as exc:            # a missing model or wheel: measure the rest
@@ -102,10 +102,8 @@ def recognizers(lang: str, only=None) -> list:
                 break
             if not isinstance(rec, speech.SegmentedRecognizer):
                 break
-            if seg:
-                old = rec.segmenter
-                rec.segmenter = Segmenter(hangover=old.hangover, pause=old.pause,
-                                          max_frames=old.max_frames, **seg)
+            if floor_down is not None:
+                rec.segmenter.floor_down = floor_down
             out.append((name, rec))
     return out
 
